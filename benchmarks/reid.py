@@ -23,6 +23,7 @@ import yaml
 
 from fruitpipe.io.fruits import fruits_from_points
 from fruitpipe.reid.infer import describe, match
+from fruitpipe.reid.summary import fruit_summary
 from fruitpipe.reid.model import ReidModel, load_model
 from fruitpipe.reid.settings import MatcherConfig, SupportConfig
 from fruitpipe.synth.params import make_params
@@ -76,10 +77,10 @@ def main() -> None:
         desc = []
         for xyz, rgb, fruits in sessions:
             centres = fruits[["x", "y", "z"]].to_numpy()[:n]
-            desc.append((describe(model, xyz, rgb, centres, args.seed), centres))
+            desc.append((describe(model, xyz, rgb, centres, args.seed), centres, fruit_summary(fruits)[:n]))
         described = time.perf_counter()
-        (prev_desc, prev_xyz), (cur_desc, cur_xyz) = desc
-        match(model, cur_desc, cur_xyz, prev_desc, prev_xyz)
+        (prev_desc, prev_xyz, prev_summary), (cur_desc, cur_xyz, cur_summary) = desc
+        match(model, cur_desc, cur_xyz, prev_desc, prev_xyz, cur_summary, prev_summary)
         total, cpu = time.perf_counter() - start, time.process_time() - cpu
         base = base or total
         print(f"{n:>6} {described - start:>11.2f} {total - (described - start):>8.2f} {total:>8.2f} {cpu:>7.2f} "

@@ -43,9 +43,11 @@ reid:
     pe_scale: 0.05        # (m) offsets are divided by this before encoding
     match_radius: 0.05    # (m) h: farther candidates get probability 0 (the paper's value)
     spatial_prior: true   # fused score: learned logit - beta * (distance / h)^2, beta learned
+    fruit_summary: true   # rows also carry size, point count and chromaticity of both fruit (README)
   train:
-    steps: 60             # AdamW steps (the CPU preset: minutes on 2 cores)
+    steps: 200            # AdamW steps (the CPU preset: minutes on 2 cores)
     lr: 0.0003
+    cosine_decay: true    # lr falls along a cosine to 0 by the last step
     weight_decay: 0.01
     injective_weight: 0.08  # lambda_inj of L_row + L_col
     no_match_weight: 0.5    # CE weight of "no match" targets (null = 1; 0.5 won on validation, README)

@@ -14,7 +14,8 @@ from fruitpipe.reid.matcher import AttentionMatcher, match_probabilities
 from fruitpipe.reid.settings import MatcherConfig
 from fruitpipe.reid.posenc import encoding_width, positional_encoding
 
-SMALL = dict(descriptor_dim=8, model_dim=32, ff_dim=32, heads=4, dropout=0.0, pe_frequencies=2)
+SMALL = dict(descriptor_dim=8, model_dim=32, ff_dim=32, heads=4, dropout=0.0, pe_frequencies=2,
+             fruit_summary=False, summary_prior=False)
 
 
 def test_greedy_on_hand_made_matrix_with_distance_mask():
@@ -159,5 +160,63 @@ def test_batch_matching_against_an_empty_previous_session_makes_every_fruit_new(
 
     model = ReidModel(SupportConfig(), MatcherConfig())
     z = model.matcher.config.descriptor_dim
-    choice, probability = match(model, np.zeros((3, z)), np.zeros((3, 3)), np.zeros((0, z)), np.zeros((0, 3)))
+    choice, probability = match(model, np.zeros((3, z)), np.zeros((3, 3)), np.zeros((0, z)), np.zeros((0, 3)),
+                                np.ones((3, 5)), np.ones((0, 5)))
     assert choice.tolist() == [NO_MATCH] * 3 and probability.tolist() == [1.0] * 3
+
+
+def test_summary_features_on_a_hand_made_fruit():
+    from fruitpipe.reid.summary import relit, summary_features
+
+    # 2 cm radius, 99 points, colour (200, 50, 25): log 2, log 100 / 5, 150/250, 25/75.
+    summary = np.array([[0.02, 99.0, 200.0, 50.0, 25.0]], np.float32)
+    features = summary_features(torch.tensor(summary))[0].tolist()
+    assert features == pytest.approx([math.log(2.0), math.log(100.0) / 5, 0.6, 1 / 3], rel=1e-5)
+    # A brighter scan changes the colour, not its chromaticity (nor size or count).
+    brighter = summary_features(torch.tensor(relit(summary, np.array([1.2, 1.2, 1.2]))))[0].tolist()
+    assert brighter == pytest.approx(features, rel=1e-5)
+
+
+def test_fruit_summaries_reach_the_scores_and_are_required():
+    torch.manual_seed(0)
+    model = AttentionMatcher(MatcherConfig(**{**SMALL, "fruit_summary": True, "summary_prior": True})).eval()
+    q_desc, q_xyz, c_desc, c_xyz = _scene()
+    with pytest.raises(ValueError, match="fruit summaries"):
+        model(q_desc, q_xyz, c_desc, c_xyz)
+    q_sum = torch.tensor([[0.01, 50.0, 200.0, 60.0, 40.0]] * 2)
+    c_sum = torch.tensor([[0.01, 50.0, 200.0, 60.0, 40.0]] * 7)
+    logits = model(q_desc, q_xyz, c_desc, c_xyz, q_sum, c_sum)
+    greener = c_sum.clone()
+    greener[1, 2] = 60.0  # candidate 1 (query 0's) turns green: query 0's scores move, query 1's do not
+    other = model(q_desc, q_xyz, c_desc, c_xyz, q_sum, greener)
+    assert not torch.allclose(other[0, 2], logits[0, 2], atol=1e-4)
+    assert torch.allclose(other[1], logits[1], atol=1e-5)
+
+
+def test_summary_prior_starts_from_the_robust_spread_of_true_changes():
+    from fruitpipe.reid.summary import summary_features
+
+    torch.manual_seed(0)
+    model = AttentionMatcher(MatcherConfig(**{**SMALL, "fruit_summary": True, "summary_prior": True})).eval()
+    # Five true changes; the fourth fruit's size was misread (5.0), which must not widen the prior.
+    changes = torch.tensor([[0.1, 0.0, 0.2, -0.1], [0.3, 0.2, 0.4, -0.1], [0.2, 0.1, 0.3, 0.1],
+                            [5.0, 0.1, 0.2, -0.1], [0.2, 0.3, 0.5, 0.0]])
+    model.init_summary_prior(changes)
+    # Column 0: median 0.2, deviations 0.1 0.1 0 4.8 0 -> MAD 0.1, s = 0.14826. Column 3 has
+    # MAD 0 and gets the floor s = 0.001.
+    assert model.summary_centre.tolist() == pytest.approx([0.2, 0.1, 0.3, -0.1])
+    scale = (1.4826 * torch.tensor([0.1, 0.1, 0.1, 0.0])).clamp_min(1e-3)
+    assert model.summary_weights() == pytest.approx((1 / (2 * scale ** 2)).tolist(), rel=1e-4)
+    assert model.summary_cap.tolist() == pytest.approx(((3 * scale) ** 2).tolist(), rel=1e-5)
+    # Each candidate's logit drops by exactly sum_k w_k min((delta_k - mu_k)^2, cap_k).
+    q_sum = torch.tensor([[0.012, 40.0, 180.0, 60.0, 40.0]])
+    c_sum = torch.tensor([[0.010, 35.0, 150.0, 70.0, 40.0], [0.015, 60.0, 60.0, 160.0, 40.0]])
+    args = (torch.randn(1, 8), torch.zeros(1, 3), torch.randn(2, 8), torch.tensor([[0.01, 0, 0], [0, 0.01, 0]]),
+            q_sum, c_sum)
+    with_prior = model(*args)
+    with torch.no_grad():
+        model.summary_weight.fill_(-60.0)
+    without = model(*args)
+    delta = summary_features(q_sum) - summary_features(c_sum) - model.summary_centre
+    expected = torch.minimum(delta ** 2, (3 * scale) ** 2) / (2 * scale ** 2)
+    assert (without - with_prior)[0].tolist() == pytest.approx([0.0, *expected.sum(-1).tolist()], rel=1e-4)

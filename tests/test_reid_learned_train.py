@@ -15,12 +15,13 @@ from fruitpipe.reid.data import (MotionModel, Pair, SessionFruits, augment_pair,
                                  split_along_row)
 from fruitpipe.reid.descriptors import read_descriptors
 from fruitpipe.reid.settings import Augmentation, MatcherConfig, SupportConfig, TrainConfig
+from fruitpipe.reid.summary import fruit_summary
 from fruitpipe.reid.support import extract_supports
 from fruitpipe.reid.model import ReidModel
 from fruitpipe.reid.train import calibrate_no_match, train_model, validation_counts, validation_mf1
 
 SUPPORT = SupportConfig(radius=0.04, voxel_size=0.003, max_points=192)
-MATCHER = MatcherConfig(model_dim=64, ff_dim=64, heads=4, dropout=0.0, spatial_prior=False)
+MATCHER = MatcherConfig(model_dim=64, ff_dim=64, heads=4, dropout=0.0, spatial_prior=False, summary_prior=False)
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -39,11 +40,11 @@ def _sphere(centre, radius, colour, n, rng):
     return centre + radius * d, rgb
 
 
-def tiny_season(seed: int = 0):
-    """Two sessions of a 1.2 m row of coloured spheres: fruit sway, some picked, some new."""
+def tiny_season(seed: int = 0, length: float = 1.2):
+    """Two sessions of a row of coloured spheres, 40 per metre: fruit sway, some picked, some new."""
     rng = np.random.default_rng(seed)
-    n = 48
-    centres = np.column_stack([np.linspace(0, 1.2, n) + rng.normal(0, 0.004, n),
+    n = int(round(40 * length))
+    centres = np.column_stack([np.linspace(0, length, n) + rng.normal(0, 0.004, n),
                                rng.normal(0, 0.015, n), rng.normal(0, 0.015, n)])
     radii = rng.uniform(0.008, 0.016, n)
     colours = rng.uniform(30, 230, (n, 3))
@@ -54,7 +55,7 @@ def tiny_season(seed: int = 0):
             keep = rng.random(n) > 0.15
             new = 6
             centres = np.concatenate([centres[keep] + rng.normal(0, 0.008, (keep.sum(), 3)),
-                                      np.column_stack([rng.uniform(0, 1.2, new), rng.normal(0, 0.015, (new, 2))])])
+                                      np.column_stack([rng.uniform(0, length, new), rng.normal(0, 0.015, (new, 2))])])
             radii = np.concatenate([radii[keep] * 1.1, rng.uniform(0.008, 0.016, new)])
             colours = np.concatenate([colours[keep] + rng.normal(0, 8, (keep.sum(), 3)),
                                       rng.uniform(30, 230, (new, 3))])
@@ -63,7 +64,7 @@ def tiny_season(seed: int = 0):
         for c, r, col, i in zip(centres, radii, colours, ids):
             p, q = _sphere(c, r, col, 120, rng)
             xyz.append(p), rgb.append(q), inst.append(np.full(len(p), i, dtype=np.uint32))
-        clutter = np.column_stack([rng.uniform(0, 1.2, 800), rng.normal(0, 0.03, (800, 2))])
+        clutter = np.column_stack([rng.uniform(0, length, 800), rng.normal(0, 0.03, (800, 2))])
         xyz.append(clutter), rgb.append(np.full((800, 3), (40, 120, 40), np.uint8))
         inst.append(np.zeros(800, np.uint32))
         sessions.append(PointTable(np.concatenate(xyz), np.concatenate(rgb), None, np.concatenate(inst)))
@@ -74,12 +75,13 @@ def _session_fruits(points: PointTable) -> SessionFruits:
     fruits = fruits_from_points(points.xyz, points.rgb, points.instance)
     centres = fruits[["x", "y", "z"]].to_numpy()
     return SessionFruits(fruits["fruit_id"].to_numpy(np.int64), centres,
-                         extract_supports(points.xyz, points.rgb, centres, SUPPORT.radius, SUPPORT.max_points, 0))
+                         extract_supports(points.xyz, points.rgb, centres, SUPPORT.radius, SUPPORT.max_points, 0),
+                         fruit_summary(fruits))
 
 
 @pytest.fixture(scope="module")
 def pair() -> Pair:
-    previous, current = tiny_season()
+    previous, current = tiny_season(length=2.4)  # ~20 validation fruit: fewer make mF1 a coin toss
     return Pair(_session_fruits(previous), _session_fruits(current))
 
 
@@ -125,8 +127,16 @@ def test_self_pair_moves_grows_and_splits_points_as_observed(pair):
                 if np.linalg.norm(pair.current.centres[i] - pair.previous.centres[target[i] - 1]) <= 0.05]
     assert np.allclose(np.sort(motion.growth), np.sort(expected))
     fruits = pair.previous
-    fixed = MotionModel(motion.moves, np.array([1.25]))
+    # The observed summary changes: tiny_season's fruit are 10 % larger, same point count.
+    assert motion.summary_ratio.shape == (len(motion.moves), 5)
+    assert np.median(motion.summary_ratio[:, 0]) == pytest.approx(1.1, rel=0.03)
+    assert np.all(motion.summary_ratio[:, 1] == 1.0)
+    # Redrawn whole: 25 % larger, half the points, redder.
+    ratio = np.array([1.25, 0.5, 1.2, 0.9, 1.0])
+    fixed = MotionModel(motion.moves, np.full(len(motion.moves), 1.25), np.tile(ratio, (len(motion.moves), 1)))
     made = self_pair(fruits, fixed, np.random.default_rng(5))
+    assert np.array_equal(made.previous.summary, fruits.summary)
+    assert np.allclose(made.current.summary, np.clip(fruits.summary * ratio, 0, 255))
     assert np.array_equal(made.previous.fruit_id, fruits.fruit_id)
     assert np.array_equal(made.current.fruit_id, fruits.fruit_id)
     assert np.array_equal(made.target, np.arange(1, len(fruits) + 1))
@@ -220,10 +230,12 @@ def test_descriptor_table_round_trip_and_bad_file(tmp_path):
     from fruitpipe.reid.descriptors import DescriptorTable, write_descriptors
 
     table = DescriptorTable(np.array([3, 7], np.uint32), np.array([[0.0, 1.0, 2.0], [3.0, 4.0, 5.0]]),
+                            np.array([[0.01, 40, 200, 50, 30], [0.02, 90, 60, 150, 40]], np.float32),
                             np.arange(8, dtype=np.float32).reshape(2, 4))
     write_descriptors(tmp_path / "d.parquet", table)
     back = read_descriptors(tmp_path / "d.parquet")
     assert np.array_equal(back.fruit_id, table.fruit_id) and np.array_equal(back.centres, table.centres)
+    assert np.array_equal(back.summary, table.summary)
     assert np.array_equal(back.descriptors, table.descriptors)
     pd.DataFrame({"fruit_id": [1]}).to_parquet(tmp_path / "other.parquet")
     with pytest.raises(FruitpipeError, match="other.parquet: not a descriptor table"):

@@ -3,8 +3,9 @@
 - A scan that cannot be read stops only its own chain (``--keep-going``): its log names the
   file and the reason; the other sessions' products are built, and are not rebuilt once the
   scan is fixed.
-- A run killed with SIGKILL in the middle of a job, then re-run (``--rerun-incomplete``),
-  ends with exactly the products of an uninterrupted run: nothing half-written survives.
+- A run killed with SIGKILL in the middle of a job (ingest, tuning, training, inference),
+  then re-run (``--rerun-incomplete``), ends with exactly the products of an uninterrupted
+  run: nothing half-written survives.
 - The same config and seed give byte-identical tables in two independent runs.
 - A session whose scan holds no fruit at all gives empty but valid tables and metric rows.
 (Bad sessions sheets are rejected before any job: tests/test_workflow_sheet.py.)
@@ -31,12 +32,13 @@ from fruitpipe.io.read import read_scan
 # The furthest end products that run end to end; the settings keep them test-sized (enough
 # Optuna trials that a kill lands inside the tuning).
 TARGETS = ["results/reid_metrics.csv"]
-SETTINGS = {"reid_eval": {"methods": ["nn", "riccardi", "attention"], "instances": ["ground_truth"]},
+SETTINGS = {"reid_eval": {"methods": ["nn", "riccardi", "attention"], "instances": ["ground_truth", "minkpanoptic"]},
             "reid": {"train": {"steps": 4, "eval_every": 2}},
             "baselines": {"nn": {"trials": 30}}}
 # Jobs to kill mid-way: (rule, text of a log line that shows the job at work, before its
 # last step). A job's log is results/logs/RULE/....log; each run goes ``--until`` the rule.
-KILL_DURING = [("ingest", " INFO fruitpipe: read "), ("tune_nn", " more"), ("train_matcher", " step 2 loss")]
+KILL_DURING = [("ingest", " INFO fruitpipe: read "), ("tune_nn", " more"), ("train_matcher", " step 2 loss"),
+               ("segment_infer", " INFO fruitpipe: segmenting ")]
 METRIC_COUNTS = ["CM", "MM", "FM", "TN", "FN"]
 
 

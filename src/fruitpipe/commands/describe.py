@@ -2,7 +2,8 @@
 
 ``fruitpipe describe --points POINTS --fruits FRUITS --model MODEL --out DESCRIPTORS``
 cuts each fruit's support cloud from the session's points (radius and voxel size as the
-model was trained) and encodes it with the model's sparse-conv encoder.
+model was trained) and encodes it with the model's sparse-conv encoder; the fruit's
+centre and summary (size, point count, mean colour) are copied alongside.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.reid.descriptors import DescriptorTable, write_descriptors
     from fruitpipe.reid.infer import describe
     from fruitpipe.reid.model import load_model
+    from fruitpipe.reid.summary import fruit_summary
 
     if args.chunk < 1 or args.threads < 1:
         raise FruitpipeError(f"--chunk and --threads must be >= 1, got {args.chunk} and {args.threads}")
@@ -44,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     centres = fruits[["x", "y", "z"]].to_numpy(dtype=np.float64)
     with timed(f"descriptors of {len(fruits)} fruit"):
         desc = describe(model, points.xyz, points.rgb, centres, args.seed, args.chunk)
-    table = DescriptorTable(fruits["fruit_id"].to_numpy(dtype=np.uint32), centres, desc)
+    table = DescriptorTable(fruits["fruit_id"].to_numpy(dtype=np.uint32), centres, fruit_summary(fruits), desc)
     write_descriptors(args.out, table, {"points": args.points, "fruits": args.fruits, "model": args.model,
                                         **{f"support_{k}": v for k, v in model.support.to_dict().items()}})
     log.info("%d descriptors written to %s", len(table), args.out)

@@ -97,13 +97,14 @@ def _load_session(points_path: str, fruits_path: str, support, seed: int):
     from fruitpipe.io.fruits import read_fruits
     from fruitpipe.io.points import read_points
     from fruitpipe.reid.data import SessionFruits
+    from fruitpipe.reid.summary import fruit_summary
     from fruitpipe.reid.support import extract_supports
 
     points = read_points(points_path)
     fruits = read_fruits(fruits_path)
     centres = fruits[["x", "y", "z"]].to_numpy(dtype=np.float64)
     supports = extract_supports(points.xyz, points.rgb, centres, support.radius, support.max_points, seed)
-    return SessionFruits(fruits["fruit_id"].to_numpy(dtype=np.int64), centres, supports)
+    return SessionFruits(fruits["fruit_id"].to_numpy(dtype=np.int64), centres, supports, fruit_summary(fruits))
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -159,7 +160,7 @@ def _match(args: argparse.Namespace) -> int:
                                     f"expects {model.matcher.config.descriptor_dim} (describe with this model)")
     with timed(f"attention matching of {len(current)} to {len(previous)} fruit"):
         choice, probability = match(model, current.descriptors, current.centres,
-                                    previous.descriptors, previous.centres)
+                                    previous.descriptors, previous.centres, current.summary, previous.summary)
     prev_ids = chosen_ids(choice, previous.fruit_id).astype(float)
     prev_ids[prev_ids == 0] = -1
     matches = matches_frame(current.fruit_id, prev_ids, probability)

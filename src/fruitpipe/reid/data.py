@@ -10,8 +10,8 @@ fruit dropout at a random rate, so that the model meets both no-match cases and
 candidates that have no counterpart (picked fruit).
 
 *Self-pairs* (:func:`self_pair`) stretch the one labelled pair further: a scan is paired
-with itself, its fruit moved by displacements and grown by size ratios drawn from the true
-pairs of the training part, each side keeping a disjoint random half of every support's
+with itself, its fruit moved, grown and ripened by changes drawn from the true pairs of
+the training part, each side keeping a disjoint random half of every support's
 points (so identity cannot be read off identical points). They add new queries — every
 fruit of both training sessions — without new labels.
 """
@@ -23,19 +23,26 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from fruitpipe.reid.settings import Augmentation
+from fruitpipe.reid.summary import relit
 from fruitpipe.reid.support import Support
 
 
 @dataclass
 class SessionFruits:
-    """The fruit of one session: ids (K,), centres (K, 3) and support clouds."""
+    """The fruit of one session: ids (K,), centres (K, 3), support clouds and summaries.
+
+    ``summary`` (K, 5): the fruit table's radius, point count and mean colour
+    (:mod:`fruitpipe.reid.summary`); None where a matcher does not use them.
+    """
 
     fruit_id: np.ndarray
     centres: np.ndarray
     supports: list[Support]
+    summary: np.ndarray | None = None
 
     def take(self, index: np.ndarray) -> "SessionFruits":
-        return SessionFruits(self.fruit_id[index], self.centres[index], [self.supports[i] for i in index])
+        summary = None if self.summary is None else self.summary[index]
+        return SessionFruits(self.fruit_id[index], self.centres[index], [self.supports[i] for i in index], summary)
 
     def __len__(self) -> int:
         return len(self.fruit_id)
@@ -83,17 +90,20 @@ def split_along_row(pair: Pair, val_fraction: float) -> tuple[Pair, Pair]:
 class MotionModel:
     """What the training part shows of week-to-week change, as samples to redraw from.
 
-    ``moves`` (M, 3): true displacements within the match radius; ``growth`` (G,): ratios
-    of a fruit's support spread (median point distance from its centre) now and before.
+    One sample per true match within the match radius: ``moves`` (M, 3) displacements,
+    ``growth`` (M,) ratios of the support's spread (median point distance from its centre)
+    now and before, and ``summary_ratio`` (M, 5) ratios of the fruit summaries (growth,
+    ripening, visibility), or None when the pairs carry no summaries.
     """
 
     moves: np.ndarray
     growth: np.ndarray
+    summary_ratio: np.ndarray | None
 
     @classmethod
     def observed(cls, pairs: list[Pair], radius: float) -> "MotionModel | None":
         """Samples from the true matches of ``pairs``; None when there are none."""
-        moves, growth = [], []
+        moves, growth, ratios = [], [], []
         for pair in pairs:
             target = pair.target
             for i in np.flatnonzero(target > 0):
@@ -103,34 +113,45 @@ class MotionModel:
                     continue
                 moves.append(move)
                 before, now = _spread(pair.previous.supports[j]), _spread(pair.current.supports[i])
-                if before > 0 and now > 0:
-                    growth.append(now / before)
+                growth.append(now / before if before > 0 and now > 0 else 1.0)
+                if pair.previous.summary is not None and pair.current.summary is not None:
+                    ratios.append(_ratio(pair.current.summary[i], pair.previous.summary[j]))
         if not moves:
             return None
-        return cls(np.array(moves), np.array(growth) if growth else np.ones(1))
+        return cls(np.array(moves), np.array(growth), np.array(ratios) if len(ratios) == len(moves) else None)
 
 
 def _spread(support: Support) -> float:
     return float(np.median(np.linalg.norm(support.offsets, axis=1))) if len(support.offsets) else 0.0
 
 
+def _ratio(now: np.ndarray, before: np.ndarray) -> np.ndarray:
+    """Element-wise now / before, 1 where before is 0 (nothing to scale)."""
+    return np.where(before > 0, now / np.where(before > 0, before, 1.0), 1.0)
+
+
 def self_pair(fruits: SessionFruits, motion: MotionModel, rng: np.random.Generator) -> Pair:
-    """One session against itself: the current side moved and grown as the training part shows.
+    """One session against itself: the current side moved, grown and ripened as the training
+    part shows (one observed change per fruit, drawn whole so its parts stay consistent).
 
     Every fruit keeps its id, so every query has its answer; no-match cases come from the
     usual fruit dropout of :func:`augment_pair`.
     """
     n = len(fruits)
-    moves = motion.moves[rng.integers(len(motion.moves), size=n)]
-    growth = motion.growth[rng.integers(len(motion.growth), size=n)]
+    draw = rng.integers(len(motion.moves), size=n)
     before, now = [], []
-    for support, factor in zip(fruits.supports, growth):
+    for support, factor in zip(fruits.supports, motion.growth[draw]):
         order = rng.permutation(len(support.offsets))
         half, rest = order[: len(order) // 2], order[len(order) // 2:]
         before.append(Support(support.offsets[half], support.rgb[half]))
         now.append(Support((support.offsets[rest] * factor).astype(np.float32), support.rgb[rest]))
-    return Pair(SessionFruits(fruits.fruit_id, fruits.centres, before),
-                SessionFruits(fruits.fruit_id, fruits.centres + moves, now))
+    summary_before = summary_now = None
+    if fruits.summary is not None and motion.summary_ratio is not None:
+        summary_before = fruits.summary.copy()
+        summary_now = (fruits.summary * motion.summary_ratio[draw]).astype(np.float32)
+        summary_now[:, 2:5] = np.clip(summary_now[:, 2:5], 0.0, 255.0)
+    return Pair(SessionFruits(fruits.fruit_id, fruits.centres, before, summary_before),
+                SessionFruits(fruits.fruit_id, fruits.centres + motion.moves[draw], now, summary_now))
 
 
 def sample_window(pair: Pair, n_fruit: int, margin: float, rng: np.random.Generator) -> Pair:
@@ -199,6 +220,8 @@ def augment_pair(pair: Pair, aug: Augmentation, rng: np.random.Generator) -> Pai
         kept = fruits.take(keep)
         centres = kept.centres + rng.normal(0, aug.centre_noise, kept.centres.shape)
         light = session_light(aug, rng)
-        return replace(kept, centres=centres, supports=[augment_support(s, aug, rng, light) for s in kept.supports])
+        summary = None if kept.summary is None else relit(kept.summary, light)
+        return replace(kept, centres=centres, supports=[augment_support(s, aug, rng, light) for s in kept.supports],
+                       summary=summary)
 
     return Pair(perturb(pair.previous, aug.dropout_previous), perturb(pair.current, aug.dropout_current))

@@ -1,8 +1,9 @@
 """The descriptor table (``results/descriptors/{instances}/{session}.parquet``).
 
-One row per fruit: ``fruit_id`` (uint32), its centre ``x, y, z`` (float64 metres, copied
-from the fruit table so matching needs only the two descriptor files) and ``descriptor``
-(fixed-size list of float32, the encoder output).
+One row per fruit: ``fruit_id`` (uint32), its centre ``x, y, z`` (float64 metres) and
+summary ``radius, n_points, red, green, blue`` (float32), copied from the fruit table so
+matching needs only the two descriptor files, and ``descriptor`` (fixed-size list of
+float32, the encoder output).
 """
 
 from __future__ import annotations
@@ -17,7 +18,9 @@ import pyarrow.parquet as pq
 from fruitpipe.errors import input_error
 from fruitpipe.io.atomic import atomic_path
 
-COLUMNS = ["fruit_id", "x", "y", "z", "descriptor"]
+from fruitpipe.reid.summary import SUMMARY_COLUMNS
+
+COLUMNS = ["fruit_id", "x", "y", "z", *SUMMARY_COLUMNS, "descriptor"]
 
 
 @dataclass
@@ -26,6 +29,7 @@ class DescriptorTable:
 
     fruit_id: np.ndarray  # (K,) uint32
     centres: np.ndarray  # (K, 3) float64
+    summary: np.ndarray  # (K, 5) float32, SUMMARY_COLUMNS
     descriptors: np.ndarray  # (K, z) float32
 
     def __len__(self) -> int:
@@ -41,6 +45,7 @@ def write_descriptors(path: str | Path, table: DescriptorTable, metadata: dict[s
         "x": pa.array(table.centres[:, 0].astype(np.float64)),
         "y": pa.array(table.centres[:, 1].astype(np.float64)),
         "z": pa.array(table.centres[:, 2].astype(np.float64)),
+        **{name: pa.array(table.summary[:, i].astype(np.float32)) for i, name in enumerate(SUMMARY_COLUMNS)},
         "descriptor": pa.FixedSizeListArray.from_arrays(flat, width),
     })
     meta = {f"fruitpipe.{key}": str(value) for key, value in (metadata or {}).items()}
@@ -72,5 +77,6 @@ def read_descriptors(path: str | Path) -> DescriptorTable:
     return DescriptorTable(
         fruit_id=col("fruit_id").astype(np.uint32),
         centres=np.stack([col("x"), col("y"), col("z")], axis=1).astype(np.float64),
+        summary=np.stack([col(name) for name in SUMMARY_COLUMNS], axis=1).astype(np.float32).reshape(-1, 5),
         descriptors=values.reshape(arrow.num_rows, width),
     )

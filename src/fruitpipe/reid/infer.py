@@ -29,10 +29,13 @@ def encode(model: ReidModel, supports: list[Support], chunk: int = 64) -> np.nda
 
 
 def match(model: ReidModel, current_desc: np.ndarray, current_xyz: np.ndarray,
-          previous_desc: np.ndarray, previous_xyz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+          previous_desc: np.ndarray, previous_xyz: np.ndarray,
+          current_summary: np.ndarray | None = None,
+          previous_summary: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Greedy batch matching of current to previous fruit.
 
-    Returns per current fruit the index of the chosen previous fruit (``NO_MATCH`` = -1)
+    The summaries (K, 5) (:mod:`fruitpipe.reid.summary`) are needed by a model trained with
+    them. Returns per current fruit the index of the chosen previous fruit (``NO_MATCH`` = -1)
     and the probability of the chosen column (of "no match" when unmatched).
     """
     if len(current_desc) == 0:
@@ -43,9 +46,10 @@ def match(model: ReidModel, current_desc: np.ndarray, current_xyz: np.ndarray,
     z = model.matcher.config.descriptor_dim
     q_desc, q_xyz = as_tensor(current_desc, z), as_tensor(current_xyz, 3)
     c_desc, c_xyz = as_tensor(previous_desc, z), as_tensor(previous_xyz, 3)
+    summaries = [None if a is None else as_tensor(a, 5) for a in (current_summary, previous_summary)]
     model.eval()
     with torch.no_grad():
-        logits = model.matcher(q_desc, q_xyz, c_desc, c_xyz)
+        logits = model.matcher(q_desc, q_xyz, c_desc, c_xyz, *summaries)
         distances = torch.cdist(q_xyz, c_xyz) if len(c_xyz) else q_xyz.new_zeros(len(q_xyz), 0)
         probs = match_probabilities(logits, distances, model.matcher.config.match_radius)
     return greedy_assign(probs.numpy())

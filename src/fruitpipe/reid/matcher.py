@@ -13,6 +13,21 @@ padding), so they never influence the near candidates' scores, their logit is �
 probability, the distance mask) and attention costs O(A·k²) for k near candidates rather
 than O(A·B²).
 
+Fruit summaries (config ``reid.matcher.fruit_summary``, :mod:`fruitpipe.reid.summary`):
+each candidate row also carries the size, point count and colour of query and candidate
+from the fruit tables, so that "grew a little and ripened" and "a new green fruit where a
+red one was picked" are inputs rather than something to infer from a few hundred labels.
+The no-match row stays all zeros.
+
+Summary prior (config ``reid.matcher.summary_prior``): a second fused term, built like the
+spatial prior. Each candidate's logit also gets ``−Σ_k w_k min((Δ_k − μ_k)², c_k)`` over the
+four summary features' differences Δ (query minus candidate): a robust Gaussian
+log-likelihood of how a fruit changes in a week. :meth:`AttentionMatcher.init_summary_prior`
+starts it from the true matches of the training pairs — μ their median change (fruit grow
+and redden), ``w = 1 / 2s²`` with s the scaled median absolute deviation, and the cap
+``c = (3s)²`` so that one badly observed feature (a fruit seen by three points) costs at most
+4.5 rather than vetoing the match. The weights stay learnable.
+
 Optional spatial prior (config ``reid.matcher.spatial_prior``): a learned, non-negative
 weight β adds ``−β (‖c_q − c_j‖ / h)²`` to each candidate's logit, a fused score of learned
 similarity and proximity. β starts from the Gaussian fitted to the training pairs' true
@@ -35,6 +50,7 @@ from torch.nn import functional as F
 
 from fruitpipe.reid.posenc import positional_encoding
 from fruitpipe.reid.settings import MatcherConfig
+from fruitpipe.reid.summary import FEATURES, pair_features
 
 
 class AttentionMatcher(nn.Module):
@@ -43,7 +59,7 @@ class AttentionMatcher(nn.Module):
     def __init__(self, config: MatcherConfig) -> None:
         super().__init__()
         self.config = config
-        row = 2 * config.descriptor_dim
+        row = 2 * config.descriptor_dim + (3 * FEATURES if config.fruit_summary else 0)
         self.embed = nn.Linear(row, config.model_dim)
         self.embed_norm = nn.BatchNorm1d(config.model_dim)
         self.attention = nn.TransformerEncoderLayer(
@@ -54,6 +70,12 @@ class AttentionMatcher(nn.Module):
         # softplus(0.5413) == 1.0 until :meth:`init_prior` fits it to the training motion.
         self.prior_weight = nn.Parameter(torch.tensor(0.5413)) if config.spatial_prior else None
         self.register_buffer("no_match_bias", torch.tensor(0.0))
+        if config.summary_prior and not config.fruit_summary:
+            raise ValueError("the summary prior needs fruit_summary on")
+        # Until :meth:`init_summary_prior`: centre 0 and unit scale (w = softplus(-0.4328) = 1/2, cap 3²).
+        self.summary_weight = nn.Parameter(torch.full((FEATURES,), -0.4328)) if config.summary_prior else None
+        self.register_buffer("summary_centre", torch.zeros(FEATURES))
+        self.register_buffer("summary_cap", torch.full((FEATURES,), 9.0))
 
     def init_prior(self, motion_variance: float) -> None:
         """Start β at ``h² / (2σ²)``: the log-likelihood of an isotropic Gaussian motion.
@@ -66,16 +88,42 @@ class AttentionMatcher(nn.Module):
             return
         beta = self.config.match_radius ** 2 / (2.0 * max(motion_variance, 1e-8))
         with torch.no_grad():
-            self.prior_weight.copy_(torch.log(torch.expm1(torch.tensor(beta, dtype=torch.float64))).float())
+            self.prior_weight.copy_(_inverse_softplus(torch.tensor(beta, dtype=torch.float64)).float())
+
+    def init_summary_prior(self, changes: torch.Tensor) -> None:
+        """Fit the summary prior to ``changes`` (M, 4): feature differences of true matches.
+
+        Median and scaled MAD rather than mean and standard deviation: a few fruit seen by a
+        handful of points have wild summaries and must not widen the prior for all.
+        """
+        if self.summary_weight is None or len(changes) == 0:
+            return
+        centre = changes.median(dim=0).values
+        scale = (1.4826 * (changes - centre).abs().median(dim=0).values).clamp_min(1e-3)
+        with torch.no_grad():
+            self.summary_centre.copy_(centre)
+            self.summary_cap.copy_((3.0 * scale).square())
+            self.summary_weight.copy_(_inverse_softplus(1.0 / (2.0 * scale.double().square())).float())
+
+    def summary_weights(self) -> list[float] | None:
+        """The current weights w of the summary prior (None when it is off)."""
+        return None if self.summary_weight is None else F.softplus(self.summary_weight.detach()).tolist()
 
     def prior_beta(self) -> float | None:
         """The current weight β of the spatial prior (None when the prior is off)."""
         return None if self.prior_weight is None else float(F.softplus(self.prior_weight.detach()))
 
     def forward(self, query_desc: torch.Tensor, query_xyz: torch.Tensor,
-                cand_desc: torch.Tensor, cand_xyz: torch.Tensor) -> torch.Tensor:
-        """Score queries (A, z) at centres (A, 3) against candidates (B, z) at (B, 3)."""
+                cand_desc: torch.Tensor, cand_xyz: torch.Tensor,
+                query_summary: torch.Tensor | None = None, cand_summary: torch.Tensor | None = None) -> torch.Tensor:
+        """Score queries (A, z) at centres (A, 3) against candidates (B, z) at (B, 3).
+
+        ``query_summary`` (A, 5) and ``cand_summary`` (B, 5) are the fruit summaries, needed
+        when the config's ``fruit_summary`` is on.
+        """
         cfg = self.config
+        if cfg.fruit_summary and (query_summary is None or cand_summary is None):
+            raise ValueError("this matcher uses fruit summaries: pass query_summary and cand_summary")
         a, b = query_desc.shape[0], cand_desc.shape[0]
         if a == 0:
             return query_desc.new_zeros(0, b + 1)
@@ -90,6 +138,9 @@ class AttentionMatcher(nn.Module):
         offsets = query_xyz[:, None, :] - cand_xyz[order]  # (A, k, 3)
         pairs = torch.cat([query_desc[:, None, :].expand(a, k, -1), cand_desc[order]], dim=-1)
         pairs = pairs + positional_encoding(offsets, cfg.pe_frequencies, cfg.pe_scale, pairs.shape[-1])
+        if cfg.fruit_summary:
+            summary_rows = pair_features(query_summary, cand_summary[order])
+            pairs = torch.cat([pairs, summary_rows], dim=-1)
         tokens = torch.cat([pairs.new_zeros(a, 1, pairs.shape[-1]), pairs], dim=1)  # (A, k+1, 2z)
         valid = torch.cat([slot_valid.new_ones(a, 1), slot_valid], dim=1)
 
@@ -101,16 +152,26 @@ class AttentionMatcher(nn.Module):
 
         slot_logits = packed_logits.new_full((a, k + 1), float("-inf"))
         slot_logits[valid] = packed_logits
-        if self.prior_weight is not None and k:
+        penalty = slot_logits.new_zeros(a, k)
+        if self.prior_weight is not None:
             near_dist = torch.gather(dist, 1, order) / cfg.match_radius
-            prior = F.softplus(self.prior_weight) * near_dist.square()
-            slot_logits = torch.cat([slot_logits[:, :1], slot_logits[:, 1:] - prior], dim=1)
+            penalty = penalty + F.softplus(self.prior_weight) * near_dist.square()
+        if self.summary_weight is not None:
+            change = summary_rows[..., 2 * FEATURES:] - self.summary_centre
+            penalty = penalty + (F.softplus(self.summary_weight) * torch.minimum(change.square(), self.summary_cap)).sum(-1)
+        if k:
+            slot_logits = torch.cat([slot_logits[:, :1], slot_logits[:, 1:] - penalty], dim=1)
 
         logits = slot_logits.new_full((a, b + 1), float("-inf"))
         logits[:, 0] = slot_logits[:, 0] + self.no_match_bias
         rows = torch.arange(a, device=order.device)[:, None].expand(a, k)
         logits[rows[slot_valid], order[slot_valid] + 1] = slot_logits[:, 1:][slot_valid]
         return logits
+
+
+def _inverse_softplus(x: torch.Tensor) -> torch.Tensor:
+    """The raw parameter whose softplus is ``x`` (> 0), stable for large ``x`` too."""
+    return x + torch.log(-torch.expm1(-x))
 
 
 def match_probabilities(logits: torch.Tensor, distances: torch.Tensor, radius: float) -> torch.Tensor:

@@ -18,7 +18,7 @@ from fruitpipe.reid.encoder import DEFAULT_CHANNELS, FruitEncoder
 from fruitpipe.reid.matcher import AttentionMatcher
 from fruitpipe.reid.settings import MatcherConfig, SupportConfig
 
-FORMAT = "fruitpipe-matcher-1"
+FORMAT = "fruitpipe-matcher-2"
 
 
 class ReidModel(nn.Module):

@@ -33,6 +33,8 @@ class MatcherConfig:
     pe_scale: float = 0.05
     match_radius: float = 0.05
     spatial_prior: bool = True
+    fruit_summary: bool = True
+    summary_prior: bool = True  # needs fruit_summary
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -58,6 +60,7 @@ class TrainConfig:
 
     steps: int = 200
     lr: float = 3e-4
+    cosine_decay: bool = True  # lr follows a cosine from lr to 0 over the steps
     weight_decay: float = 0.01
     injective_weight: float = 0.08
     no_match_weight: float | None = None

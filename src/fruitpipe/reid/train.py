@@ -3,7 +3,9 @@
 Each step draws a window of fruit from a training part (or, at the rate
 ``train.self_pairs``, from a self-pair of one of its sessions), augments it, encodes both
 sessions' supports, scores the matrix and takes an AdamW step on
-``CE + λinj (L_row + L_col)``. Every ``eval_every`` steps the model matches the
+``CE + λinj (L_row + L_col)``; with ``train.cosine_decay`` the learning rate falls along a
+cosine to 0, so the late checkpoints that validation picks from are settled weights rather
+than one noisy step each. Every ``eval_every`` steps the model matches the
 validation parts (no augmentation, greedy batch matching) and the weights with the best
 validation **mF1** are kept — the score the method is judged by; with a few dozen
 validation fruit the score often plateaus, and a tie goes to the later step.
@@ -28,9 +30,11 @@ from fruitpipe.reid.losses import matching_loss
 from fruitpipe.reid.matcher import match_probabilities
 from fruitpipe.reid.model import ReidModel
 from fruitpipe.reid.settings import MatcherConfig, SupportConfig, TrainConfig
+from fruitpipe.reid.summary import FEATURES, summary_features
 
-#: No-match biases tried by :func:`calibrate_no_match` (logit units).
-BIAS_GRID = np.round(np.arange(-4.0, 4.0 + 1e-9, 0.25), 2)
+#: No-match biases tried by :func:`calibrate_no_match` (logit units; the fused priors put a
+#: candidate at the match radius some 10-15 logits down, so the grid spans that much).
+BIAS_GRID = np.round(np.arange(-16.0, 16.0 + 1e-9, 0.25), 2)
 
 
 def validation_counts(model: ReidModel, pairs: Sequence[Pair]) -> dict[str, int]:
@@ -39,7 +43,8 @@ def validation_counts(model: ReidModel, pairs: Sequence[Pair]) -> dict[str, int]
     for pair in pairs:
         prev_desc = encode(model, pair.previous.supports)
         cur_desc = encode(model, pair.current.supports)
-        choice, _ = match(model, cur_desc, pair.current.centres, prev_desc, pair.previous.centres)
+        choice, _ = match(model, cur_desc, pair.current.centres, prev_desc, pair.previous.centres,
+                          pair.current.summary, pair.previous.summary)
         pred = chosen_ids(choice, pair.previous.fruit_id)
         gt = np.where(np.isin(pair.current.fruit_id, pair.previous.fruit_id), pair.current.fruit_id, 0)
         for key, value in reid_counts(gt, pred).items():
@@ -68,7 +73,7 @@ def calibrate_no_match(model: ReidModel, pairs: Sequence[Pair],
         q_xyz = torch.tensor(pair.current.centres, dtype=torch.float32)
         c_xyz = torch.tensor(pair.previous.centres, dtype=torch.float32)
         with torch.no_grad():
-            logits = model.matcher(cur_desc, q_xyz, prev_desc, c_xyz)
+            logits = model.matcher(cur_desc, q_xyz, prev_desc, c_xyz, *_summaries(pair))
         distances = torch.cdist(q_xyz, c_xyz) if len(c_xyz) else q_xyz.new_zeros(len(q_xyz), 0)
         gt = np.where(np.isin(pair.current.fruit_id, pair.previous.fruit_id), pair.current.fruit_id, 0)
         cases.append((logits, distances, gt, pair.previous.fruit_id))
@@ -102,13 +107,35 @@ def motion_variance(pairs: Sequence[Pair], radius: float) -> float:
     return float(squares.mean() / 3.0) if len(squares) else 0.0
 
 
+def summary_changes(pairs: Sequence[Pair], radius: float) -> torch.Tensor:
+    """(M, 4) summary-feature differences (current minus previous) of the true matches within ``radius``."""
+    changes = []
+    for pair in pairs:
+        if pair.current.summary is None or pair.previous.summary is None:
+            continue
+        target = pair.target
+        matched = np.flatnonzero(target > 0)
+        previous = target[matched] - 1
+        near = np.linalg.norm(pair.current.centres[matched] - pair.previous.centres[previous], axis=1) <= radius
+        now = summary_features(torch.tensor(pair.current.summary[matched[near]], dtype=torch.float32).reshape(-1, 5))
+        before = summary_features(torch.tensor(pair.previous.summary[previous[near]], dtype=torch.float32).reshape(-1, 5))
+        changes.append(now - before)
+    return torch.cat(changes) if changes else torch.zeros(0, FEATURES)
+
+
+def _summaries(pair: Pair) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+    """The pair's (current, previous) fruit summaries as tensors (None when it has none)."""
+    return tuple(None if side.summary is None else torch.tensor(side.summary, dtype=torch.float32).reshape(-1, 5)
+                 for side in (pair.current, pair.previous))
+
+
 def _step_loss(model: ReidModel, pair: Pair, cfg: TrainConfig):
     n_prev = len(pair.previous)
     desc = encode_supports(model.encoder, pair.previous.supports + pair.current.supports,
                            model.support.radius, model.support.voxel_size, chunk=1 << 30)
     q_xyz = torch.tensor(pair.current.centres, dtype=torch.float32)
     c_xyz = torch.tensor(pair.previous.centres, dtype=torch.float32)
-    logits = model.matcher(desc[n_prev:], q_xyz, desc[:n_prev], c_xyz)
+    logits = model.matcher(desc[n_prev:], q_xyz, desc[:n_prev], c_xyz, *_summaries(pair))
     target = torch.tensor(pair.target)  # a copy: the array may be read-only
     return matching_loss(logits, target, cfg.injective_weight, cfg.no_match_weight)
 
@@ -127,9 +154,11 @@ def train_model(pairs: Sequence[Pair], support: SupportConfig, matcher: MatcherC
     variance = motion_variance(train_parts, matcher.match_radius)
     if variance > 0:
         model.matcher.init_prior(variance)
+    model.matcher.init_summary_prior(summary_changes(train_parts, matcher.match_radius))
     motion = MotionModel.observed(train_parts, matcher.match_radius)
     sessions = [side for p in train_parts for side in (p.previous, p.current) if len(side)]
     optimiser = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, cfg.steps) if cfg.cosine_decay else None
 
     initial = validation_mf1(model, val_parts)
     best, best_step, best_state = initial, 0, copy.deepcopy(model.state_dict())
@@ -147,6 +176,8 @@ def train_model(pairs: Sequence[Pair], support: SupportConfig, matcher: MatcherC
         optimiser.zero_grad()
         terms.total.backward()
         optimiser.step()
+        if schedule is not None:
+            schedule.step()
         if step % cfg.eval_every == 0 or step == cfg.steps:
             score = validation_mf1(model, val_parts)
             history.append({"step": step, "loss": float(terms.total.detach()), "ce": terms.cross_entropy,
@@ -171,5 +202,7 @@ def train_model(pairs: Sequence[Pair], support: SupportConfig, matcher: MatcherC
         "val_fruit": int(sum(len(p.current) for p in val_parts)),
         "motion_sigma": float(np.sqrt(variance)),
         "prior_beta": model.matcher.prior_beta(),
+        "summary_weights": model.matcher.summary_weights(),
+        "summary_centre": model.matcher.summary_centre.tolist(),
     }
     return model, info
