@@ -5,8 +5,9 @@ SEGMENTERS = ["minkpanoptic", "classical"]
 SEGMENT_TRAIN = sessions_with_role("train")
 SEGMENT_VAL = sessions_with_role("val")
 SEGMENT_SCORED = [s for s in SESSIONS.index if is_labelled(s)]
-SEGMENT_CODE = code("segment", "commands/segment.py", "geometry/tiles.py", "geometry/voxelize.py",
-                    "metrics/panoptic.py", "sparse", "io/points.py", "io/fruits.py", "io/instances.py")
+SEGMENT_CODE = code("segment", "commands/segment.py", "torch_setup.py", "geometry/tiles.py",
+                    "geometry/voxelize.py", "metrics/panoptic.py", "sparse", "io/points.py", "io/fruits.py",
+                    "io/instances.py")
 
 
 def segment_preset():

@@ -36,7 +36,7 @@ use rule match_attention as link_attention with:
         previous=_previous_descriptors,
         current="results/descriptors/{instances}/{session}.parquet",
         model=rules.train_matcher.output.model,
-        code=code("commands/reid.py", "reid", "assign.py", "io/matches.py"),
+        code=code("commands/reid.py", "torch_setup.py", "reid", "assign.py", "io/matches.py"),
     output:
         matches="results/links/attention/{instances}/{session}.parquet",
     log:

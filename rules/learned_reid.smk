@@ -13,7 +13,7 @@ rule train_matcher:
         previous_fruits=matcher_training((0, "fruits")),
         current_points=matcher_training((1, "points")),
         current_fruits=matcher_training((1, "fruits")),
-        code=code("commands/reid.py", "reid", "sparse", "metrics/reid.py", "assign.py",
+        code=code("commands/reid.py", "torch_setup.py", "reid", "sparse", "metrics/reid.py", "assign.py",
                   "io/points.py", "io/fruits.py"),
     output:
         model="results/models/matcher.pt",
@@ -43,7 +43,7 @@ rule describe:
         points="results/points/{session}.parquet",
         fruits="results/fruits/{instances}/{session}.parquet",
         model=rules.train_matcher.output.model,
-        code=code("commands/describe.py", "reid", "sparse", "io/points.py", "io/fruits.py"),
+        code=code("commands/describe.py", "torch_setup.py", "reid", "sparse", "io/points.py", "io/fruits.py"),
     output:
         descriptors="results/descriptors/{instances}/{session}.parquet",
     log:
@@ -67,7 +67,7 @@ rule match_attention:
         previous=previous_gt_descriptors,
         current="results/descriptors/{instances}/{session}.parquet",
         model=rules.train_matcher.output.model,
-        code=code("commands/reid.py", "reid", "assign.py", "io/matches.py"),
+        code=code("commands/reid.py", "torch_setup.py", "reid", "assign.py", "io/matches.py"),
     output:
         matches="results/matches/attention/{instances}/{session}.parquet",
     log:

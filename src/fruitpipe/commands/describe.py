@@ -26,7 +26,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import numpy as np
-    import torch
 
     from fruitpipe.errors import FruitpipeError
     from fruitpipe.io.fruits import read_fruits
@@ -36,10 +35,11 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.reid.infer import describe
     from fruitpipe.reid.model import load_model
     from fruitpipe.reid.summary import fruit_summary
+    from fruitpipe.torch_setup import configure_torch
 
     if args.chunk < 1 or args.threads < 1:
         raise FruitpipeError(f"--chunk and --threads must be >= 1, got {args.chunk} and {args.threads}")
-    torch.set_num_threads(args.threads)
+    configure_torch(args.threads)
     model, _ = load_model(args.model)
     points = read_points(args.points)
     fruits = read_fruits(args.fruits)

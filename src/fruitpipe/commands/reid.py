@@ -62,13 +62,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import torch
-
     from fruitpipe.errors import FruitpipeError
+    from fruitpipe.torch_setup import configure_torch
 
     if args.threads < 1:
         raise FruitpipeError(f"--threads must be >= 1, got {args.threads}")
-    torch.set_num_threads(args.threads)
+    configure_torch(args.threads)
     return _train(args) if args.action == "train" else _match(args)
 
 

@@ -106,10 +106,11 @@ def _train(args: argparse.Namespace) -> None:
     from fruitpipe.log import log, timed
     from fruitpipe.segment.settings import parse_settings, segment_config
     from fruitpipe.segment.train import train_segmenter
+    from fruitpipe.torch_setup import configure_torch
 
     cfg = segment_config(parse_settings(args.settings, "segment train"), "segment preset")
     cfg.train.seed = args.seed
-    torch.set_num_threads(args.threads)
+    configure_torch(args.threads)
     train = [_labelled(p) for p in args.train]
     val = [_labelled(p) for p in args.val]
     with timed(f"training on {len(train)} session(s), validating on {len(val)}"):
@@ -118,10 +119,12 @@ def _train(args: argparse.Namespace) -> None:
              result.epoch, result.val_fruit_pq, result.bandwidth, result.seconds)
     with atomic_path(args.out) as tmp:
         torch.save(result.checkpoint(), tmp)
+    for row in result.bandwidth_table:  # timings go to the log: the table must repeat byte for byte
+        log.info("bandwidth %.4g m: fruit PQ %.2f, clustering %.2f s", row["bandwidth"], row["PQ"],
+                 row["clustering_seconds"])
     with atomic_path(args.bandwidth_table) as tmp:
-        pd.DataFrame(result.bandwidth_table, columns=["bandwidth", "PQ", "SQ", "RQ", "PQ_average",
-                                                      "clustering_seconds"]).to_csv(tmp, index=False,
-                                                                                    float_format="%.6g")
+        pd.DataFrame(result.bandwidth_table, columns=["bandwidth", "PQ", "SQ", "RQ", "PQ_average"]).to_csv(
+            tmp, index=False, float_format="%.6g")
 
 
 def load_checkpoint(path: str):
@@ -148,15 +151,14 @@ def load_checkpoint(path: str):
 def _infer(args: argparse.Namespace) -> None:
     import dataclasses
 
-    import torch
-
     from fruitpipe.errors import FruitpipeError
     from fruitpipe.io.points import read_points
     from fruitpipe.log import log, timed
     from fruitpipe.segment.infer import segment_row
     from fruitpipe.segment.settings import InferConfig, build_settings, parse_settings
+    from fruitpipe.torch_setup import configure_torch
 
-    torch.set_num_threads(args.threads)
+    configure_torch(args.threads)
     net, cfg, bandwidth = load_checkpoint(args.model)
     overrides = dict(parse_settings(args.settings, "segment infer"))
     fixed = sorted(set(overrides) - set(INFER_OVERRIDES))
