@@ -23,9 +23,9 @@ import yaml
 
 from fruitpipe.io.fruits import fruits_from_points
 from fruitpipe.reid.infer import describe, match
-from fruitpipe.reid.summary import fruit_summary
 from fruitpipe.reid.model import ReidModel, load_model
 from fruitpipe.reid.settings import MatcherConfig, SupportConfig
+from fruitpipe.reid.summary import fruit_summary
 from fruitpipe.synth.params import make_params
 from fruitpipe.synth.season import generate_season
 

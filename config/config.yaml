@@ -44,6 +44,7 @@ reid:
     match_radius: 0.05    # (m) h: farther candidates get probability 0 (the paper's value)
     spatial_prior: true   # fused score: learned logit - beta * (distance / h)^2, beta learned
     fruit_summary: true   # rows also carry size, point count and chromaticity of both fruit (README)
+    summary_prior: true   # fused score: - sum_k w_k min((change_k - mu_k)^2, cap_k), fitted on the training pair
   train:
     steps: 200            # AdamW steps (the CPU preset: minutes on 2 cores)
     lr: 0.0003

@@ -6,12 +6,12 @@ from __future__ import annotations
 def configure_torch(threads: int) -> None:
     """Use ``threads`` CPU threads and only deterministic kernels.
 
-    A re-run with the same config and seed must write the same bytes. With more than one
-    thread, torch's default CPU ``index_add_`` (the backward of every gather with repeated
-    indices, e.g. voxel features read back per point) sums in an order that differs between
-    processes, so two trainings drift apart in the last bits and then in the model. The
-    deterministic kernels cost no measurable time here (a CPU-preset segmenter step: 1.85 s
-    either way).
+    A re-run with the same config and seed must write the same bytes. Without this, two
+    segmenter trainings with two threads drifted apart in the last bits and then in the
+    model; the first difference was traced to the backward of a gather with repeated
+    indices (voxel features read back per point, a CPU ``index_add_``). At one thread, or
+    with deterministic kernels, runs were identical. The cost is within run-to-run noise
+    (a CPU-preset segmenter step: median 1.88-1.89 s default, 1.85-2.03 s deterministic).
     """
     import torch
 

@@ -61,6 +61,15 @@ class Pair:
         column = {int(fid): j + 1 for j, fid in enumerate(self.previous.fruit_id)}
         return np.array([column.get(int(fid), 0) for fid in self.current.fruit_id], dtype=np.int64)
 
+    def true_matches(self, radius: float) -> tuple[np.ndarray, np.ndarray]:
+        """(current, previous) index arrays of the same fruit in both sessions, moved at most ``radius``."""
+        target = self.target
+        current = np.flatnonzero(target > 0)
+        previous = target[current] - 1
+        moved = np.linalg.norm(self.current.centres[current] - self.previous.centres[previous], axis=1)
+        near = moved <= radius
+        return current[near], previous[near]
+
 
 def row_axis(centres: np.ndarray) -> np.ndarray:
     """Unit horizontal vector along which the fruit spread most (the row direction)."""
@@ -105,13 +114,8 @@ class MotionModel:
         """Samples from the true matches of ``pairs``; None when there are none."""
         moves, growth, ratios = [], [], []
         for pair in pairs:
-            target = pair.target
-            for i in np.flatnonzero(target > 0):
-                j = target[i] - 1
-                move = pair.current.centres[i] - pair.previous.centres[j]
-                if np.linalg.norm(move) > radius:
-                    continue
-                moves.append(move)
+            for i, j in zip(*pair.true_matches(radius)):
+                moves.append(pair.current.centres[i] - pair.previous.centres[j])
                 before, now = _spread(pair.previous.supports[j]), _spread(pair.current.supports[i])
                 growth.append(now / before if before > 0 and now > 0 else 1.0)
                 if pair.previous.summary is not None and pair.current.summary is not None:

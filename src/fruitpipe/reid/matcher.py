@@ -141,7 +141,7 @@ class AttentionMatcher(nn.Module):
         if cfg.fruit_summary:
             summary_rows = pair_features(query_summary, cand_summary[order])
             pairs = torch.cat([pairs, summary_rows], dim=-1)
-        tokens = torch.cat([pairs.new_zeros(a, 1, pairs.shape[-1]), pairs], dim=1)  # (A, k+1, 2z)
+        tokens = torch.cat([pairs.new_zeros(a, 1, pairs.shape[-1]), pairs], dim=1)  # (A, k+1, row)
         valid = torch.cat([slot_valid.new_ones(a, 1), slot_valid], dim=1)
 
         packed = F.leaky_relu(self.embed_norm(self.embed(tokens[valid])))
@@ -158,7 +158,8 @@ class AttentionMatcher(nn.Module):
             penalty = penalty + F.softplus(self.prior_weight) * near_dist.square()
         if self.summary_weight is not None:
             change = summary_rows[..., 2 * FEATURES:] - self.summary_centre
-            penalty = penalty + (F.softplus(self.summary_weight) * torch.minimum(change.square(), self.summary_cap)).sum(-1)
+            capped = torch.minimum(change.square(), self.summary_cap)
+            penalty = penalty + (F.softplus(self.summary_weight) * capped).sum(-1)
         if k:
             slot_logits = torch.cat([slot_logits[:, :1], slot_logits[:, 1:] - penalty], dim=1)
 

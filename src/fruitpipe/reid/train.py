@@ -30,7 +30,7 @@ from fruitpipe.reid.losses import matching_loss
 from fruitpipe.reid.matcher import match_probabilities
 from fruitpipe.reid.model import ReidModel
 from fruitpipe.reid.settings import MatcherConfig, SupportConfig, TrainConfig
-from fruitpipe.reid.summary import FEATURES, summary_features
+from fruitpipe.reid.summary import FEATURES, SUMMARY_COLUMNS, summary_features
 
 #: No-match biases tried by :func:`calibrate_no_match` (logit units; the fused priors put a
 #: candidate at the match radius some 10-15 logits down, so the grid spans that much).
@@ -98,11 +98,8 @@ def motion_variance(pairs: Sequence[Pair], radius: float) -> float:
     """Per-axis variance of the true displacements within ``radius`` (0 when there are none)."""
     squares = []
     for pair in pairs:
-        target = pair.target
-        matched = target > 0
-        moves = pair.current.centres[matched] - pair.previous.centres[target[matched] - 1]
-        dist2 = np.square(moves).sum(axis=1)
-        squares.append(dist2[dist2 <= radius ** 2])
+        current, previous = pair.true_matches(radius)
+        squares.append(np.square(pair.current.centres[current] - pair.previous.centres[previous]).sum(axis=1))
     squares = np.concatenate(squares) if squares else np.zeros(0)
     return float(squares.mean() / 3.0) if len(squares) else 0.0
 
@@ -113,20 +110,19 @@ def summary_changes(pairs: Sequence[Pair], radius: float) -> torch.Tensor:
     for pair in pairs:
         if pair.current.summary is None or pair.previous.summary is None:
             continue
-        target = pair.target
-        matched = np.flatnonzero(target > 0)
-        previous = target[matched] - 1
-        near = np.linalg.norm(pair.current.centres[matched] - pair.previous.centres[previous], axis=1) <= radius
-        now = summary_features(torch.tensor(pair.current.summary[matched[near]], dtype=torch.float32).reshape(-1, 5))
-        before = summary_features(torch.tensor(pair.previous.summary[previous[near]], dtype=torch.float32).reshape(-1, 5))
-        changes.append(now - before)
+        current, previous = pair.true_matches(radius)
+        changes.append(summary_features(_as_summary(pair.current.summary[current]))
+                       - summary_features(_as_summary(pair.previous.summary[previous])))
     return torch.cat(changes) if changes else torch.zeros(0, FEATURES)
+
+
+def _as_summary(summary: np.ndarray) -> torch.Tensor:
+    return torch.tensor(summary, dtype=torch.float32).reshape(-1, len(SUMMARY_COLUMNS))
 
 
 def _summaries(pair: Pair) -> tuple[torch.Tensor | None, torch.Tensor | None]:
     """The pair's (current, previous) fruit summaries as tensors (None when it has none)."""
-    return tuple(None if side.summary is None else torch.tensor(side.summary, dtype=torch.float32).reshape(-1, 5)
-                 for side in (pair.current, pair.previous))
+    return tuple(None if side.summary is None else _as_summary(side.summary) for side in (pair.current, pair.previous))
 
 
 def _step_loss(model: ReidModel, pair: Pair, cfg: TrainConfig):

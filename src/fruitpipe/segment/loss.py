@@ -36,9 +36,8 @@ def lovasz_softmax(probs: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
         if fg.sum() == 0:
             continue
         errors = (fg - probs[:, c]).abs()
-        # Stable: tied errors (common) in a fixed order. An unstable parallel sort orders them
-        # differently from run to run, and with them the subgradient, so a re-run would train
-        # a different model.
+        # Stable: tied errors (common) keep a fixed order, and with it the subgradient, whatever
+        # the sort's implementation would do with ties.
         errors_sorted, perm = torch.sort(errors, descending=True, stable=True)
         losses.append(torch.dot(errors_sorted, lovasz_grad(fg[perm])))
     if not losses:
