@@ -39,7 +39,9 @@ def synthetic_columns(n: int, seed: int = 0) -> dict[str, np.ndarray]:
     y = rng.normal(0.0, 0.15, n)
     z = 0.8 + rng.gamma(2.0, 0.1, n)
     return {
-        "x": np.round(x, 3), "y": np.round(y, 3), "z": np.round(z, 3),
+        "x": np.round(x, 3),
+        "y": np.round(y, 3),
+        "z": np.round(z, 3),
         "red": rng.integers(0, 256, n).astype(np.uint8),
         "green": rng.integers(0, 256, n).astype(np.uint8),
         "blue": rng.integers(0, 256, n).astype(np.uint8),
@@ -54,9 +56,15 @@ def write_scan(fmt: str, folder: Path, cols: dict[str, np.ndarray]) -> tuple[Pat
     if fmt == "e57":
         import pye57
 
-        data = {"cartesianX": cols["x"], "cartesianY": cols["y"], "cartesianZ": cols["z"],
-                "intensity": cols["intensity"], "colorRed": cols["red"],
-                "colorGreen": cols["green"], "colorBlue": cols["blue"]}
+        data = {
+            "cartesianX": cols["x"],
+            "cartesianY": cols["y"],
+            "cartesianZ": cols["z"],
+            "intensity": cols["intensity"],
+            "colorRed": cols["red"],
+            "colorGreen": cols["green"],
+            "colorBlue": cols["blue"],
+        }
         with pye57.E57(str(path), mode="w") as e57:
             e57.write_scan_raw(data)
         labels = folder / "labels.parquet"
@@ -65,8 +73,19 @@ def write_scan(fmt: str, folder: Path, cols: dict[str, np.ndarray]) -> tuple[Pat
     if fmt == "ply":
         from plyfile import PlyData, PlyElement
 
-        vertex = np.empty(len(cols["x"]), [("x", "f4"), ("y", "f4"), ("z", "f4"), ("red", "u1"), ("green", "u1"),
-                                           ("blue", "u1"), ("intensity", "f4"), ("instance", "u4")])
+        vertex = np.empty(
+            len(cols["x"]),
+            [
+                ("x", "f4"),
+                ("y", "f4"),
+                ("z", "f4"),
+                ("red", "u1"),
+                ("green", "u1"),
+                ("blue", "u1"),
+                ("intensity", "f4"),
+                ("instance", "u4"),
+            ],
+        )
         for name in vertex.dtype.names:
             vertex[name] = cols[name]
         PlyData([PlyElement.describe(vertex, "vertex")]).write(str(path))
@@ -93,27 +112,53 @@ def floor(fmt: str, path: Path, labels: str, out: Path) -> None:
 
         with pye57.E57(str(path)) as e57:
             raw = e57.read_scan_raw(0)
-        columns = {"x": raw["cartesianX"], "y": raw["cartesianY"], "z": raw["cartesianZ"],
-                   "red": raw["colorRed"], "green": raw["colorGreen"], "blue": raw["colorBlue"],
-                   "intensity": raw["intensity"],
-                   "instance": pq.read_table(labels, columns=["instance"]).column("instance")}
+        columns = {
+            "x": raw["cartesianX"],
+            "y": raw["cartesianY"],
+            "z": raw["cartesianZ"],
+            "red": raw["colorRed"],
+            "green": raw["colorGreen"],
+            "blue": raw["colorBlue"],
+            "intensity": raw["intensity"],
+            "instance": pq.read_table(labels, columns=["instance"]).column("instance"),
+        }
     elif fmt == "ply":
         from plyfile import PlyData
 
         v = PlyData.read(str(path))["vertex"].data
-        columns = {"x": v["x"].astype(np.float64), "y": v["y"].astype(np.float64), "z": v["z"].astype(np.float64),
-                   "red": v["red"], "green": v["green"], "blue": v["blue"],
-                   "intensity": v["intensity"], "instance": v["instance"]}
+        columns = {
+            "x": v["x"].astype(np.float64),
+            "y": v["y"].astype(np.float64),
+            "z": v["z"].astype(np.float64),
+            "red": v["red"],
+            "green": v["green"],
+            "blue": v["blue"],
+            "intensity": v["intensity"],
+            "instance": v["instance"],
+        }
     else:
         import laspy
 
         las = laspy.read(str(path))
-        columns = {"x": np.asarray(las.x), "y": np.asarray(las.y), "z": np.asarray(las.z),
-                   "red": (las.red >> 8).astype(np.uint8), "green": (las.green >> 8).astype(np.uint8),
-                   "blue": (las.blue >> 8).astype(np.uint8),
-                   "intensity": las.intensity.astype(np.float32), "instance": np.asarray(las.instance)}
-    pq.write_table(pa.table({k: pa.array(np.ascontiguousarray(v)) if isinstance(v, np.ndarray) else v
-                             for k, v in columns.items()}), out)
+        columns = {
+            "x": np.asarray(las.x),
+            "y": np.asarray(las.y),
+            "z": np.asarray(las.z),
+            "red": (las.red >> 8).astype(np.uint8),
+            "green": (las.green >> 8).astype(np.uint8),
+            "blue": (las.blue >> 8).astype(np.uint8),
+            "intensity": las.intensity.astype(np.float32),
+            "instance": np.asarray(las.instance),
+        }
+    pq.write_table(
+        pa.table(
+            {
+                k: pa.array(np.ascontiguousarray(v)) if isinstance(v, np.ndarray) else v
+                for k, v in columns.items()
+            }
+        ),
+        out,
+    )
 
 
 def ours(path: Path, labels: str, out: Path) -> None:
@@ -137,7 +182,10 @@ def best_of_interleaved(repeats: int, *jobs) -> list[tuple[float, float]]:
 def run(points: int, repeats: int, formats: list[str]) -> None:
     cols = synthetic_columns(points)
     print(f"ingest benchmark: {points:,} points, best of {repeats}")
-    print(f"{'format':<7}{'ours pts/s':>14}{'floor pts/s':>14}{'ratio':>8}{'ours CPU s':>12}{'floor CPU s':>13}{'CPU ratio':>11}")
+    print(
+        f"{'format':<7}{'ours pts/s':>14}{'floor pts/s':>14}{'ratio':>8}"
+        f"{'ours CPU s':>12}{'floor CPU s':>13}{'CPU ratio':>11}"
+    )
     with tempfile.TemporaryDirectory(prefix="fruitpipe-bench-") as tmp:
         folder = Path(tmp)
         for fmt in formats:
@@ -145,9 +193,13 @@ def run(points: int, repeats: int, formats: list[str]) -> None:
             out = folder / "out.parquet"
             ours(path, labels, out)  # warm-up: imports and page cache, for both sides
             (t_ours, c_ours), (t_floor, c_floor) = best_of_interleaved(
-                repeats, lambda: ours(path, labels, out), lambda: floor(fmt, path, labels, out))
-            print(f"{fmt:<7}{points / t_ours:>14,.0f}{points / t_floor:>14,.0f}{t_floor / t_ours:>8.2f}"
-                  f"{c_ours:>12.2f}{c_floor:>13.2f}{c_floor / c_ours:>11.2f}", flush=True)
+                repeats, lambda: ours(path, labels, out), lambda: floor(fmt, path, labels, out)
+            )
+            print(
+                f"{fmt:<7}{points / t_ours:>14,.0f}{points / t_floor:>14,.0f}{t_floor / t_ours:>8.2f}"
+                f"{c_ours:>12.2f}{c_floor:>13.2f}{c_floor / c_ours:>11.2f}",
+                flush=True,
+            )
             path.unlink()
 
 

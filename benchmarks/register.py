@@ -33,7 +33,6 @@ from fruitpipe.io.points import PointTable
 from fruitpipe.synth.params import make_params
 from fruitpipe.synth.season import generate_season
 
-
 # Without the generator's per-position scanner errors, which no rigid transform can undo,
 # the errors below are those of the registration alone.
 EXACT_POSITIONS = {"position_error_m": 0.0, "position_error_deg": 0.0}
@@ -57,14 +56,27 @@ def plain_open3d(source: PointTable, reference: PointTable, settings: Registrati
     src_fpfh, ref_fpfh = reg.compute_fpfh_feature(src, search), reg.compute_fpfh_feature(ref, search)
     distance = 1.5 * coarse
     ransac = reg.registration_ransac_based_on_feature_matching(
-        src, ref, src_fpfh, ref_fpfh, True, distance, reg.TransformationEstimationPointToPoint(False), 3,
+        src,
+        ref,
+        src_fpfh,
+        ref_fpfh,
+        True,
+        distance,
+        reg.TransformationEstimationPointToPoint(False),
+        3,
         [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9), reg.CorrespondenceCheckerBasedOnDistance(distance)],
-        reg.RANSACConvergenceCriteria(settings.ransac_iterations, settings.ransac_confidence))
+        reg.RANSACConvergenceCriteria(settings.ransac_iterations, settings.ransac_confidence),
+    )
     fine = settings.voxel_size
     src_fine, ref_fine = prepared(source, fine), prepared(reference, fine)
-    icp = reg.registration_icp(src_fine, ref_fine, 0.4 * coarse, ransac.transformation,
-                               reg.TransformationEstimationPointToPlane(),
-                               reg.ICPConvergenceCriteria(max_iteration=settings.icp_iterations))
+    icp = reg.registration_icp(
+        src_fine,
+        ref_fine,
+        0.4 * coarse,
+        ransac.transformation,
+        reg.TransformationEstimationPointToPlane(),
+        reg.ICPConvergenceCriteria(max_iteration=settings.icp_iterations),
+    )
     return np.asarray(icp.transformation)
 
 
@@ -76,8 +88,13 @@ def timed_run(run) -> tuple[float, np.ndarray]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=float, nargs="+", default=[0.3, 0.16, 0.11],
-                        help="scanner angular steps in degrees (smaller = denser)")
+    parser.add_argument(
+        "--steps",
+        type=float,
+        nargs="+",
+        default=[0.3, 0.16, 0.11],
+        help="scanner angular steps in degrees (smaller = denser)",
+    )
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--threads", type=int, default=2, help="OpenMP threads for open3d")
     parser.add_argument("--seed", type=int, default=0)
@@ -87,11 +104,21 @@ def main() -> None:
     settings = RegistrationSettings(seed=args.seed)
     import open3d  # noqa: F401  (loaded once here, not inside the first timing)
 
-    print(f"{'step':>5} {'points':>9} {'ours s':>7} {'floor s':>8} {'ratio':>6}  "
-          f"{'ours err mm/deg':>16}  {'floor err mm/deg':>16}")
+    print(
+        f"{'step':>5} {'points':>9} {'ours s':>7} {'floor s':>8} {'ratio':>6}  "
+        f"{'ours err mm/deg':>16}  {'floor err mm/deg':>16}"
+    )
     for step in args.steps:
-        params = make_params("demo", {"n_sessions": 2, "angular_step_deg": step, "misalign_translation_m": 0.5,
-                                      "misalign_rotation_deg": 20.0, **EXACT_POSITIONS})
+        params = make_params(
+            "demo",
+            {
+                "n_sessions": 2,
+                "angular_step_deg": step,
+                "misalign_translation_m": 0.5,
+                "misalign_rotation_deg": 20.0,
+                **EXACT_POSITIONS,
+            },
+        )
         first, second = generate_season(params, seed=args.seed).sessions
         reference, source = first.points(), second.points()
         truth = np.linalg.inv(first.to_row) @ second.to_row
@@ -103,9 +130,11 @@ def main() -> None:
             floor_s = min(floor_s, seconds)
         ours_err = transform_error(ours, truth, reference.xyz)
         floor_err = transform_error(floor, truth, reference.xyz)
-        print(f"{step:5.2f} {len(source):9d} {ours_s:7.2f} {floor_s:8.2f} {ours_s / floor_s:6.2f}  "
-              f"{ours_err[0] * 1000:8.3f}/{ours_err[1]:7.4f}  {floor_err[0] * 1000:8.3f}/{floor_err[1]:7.4f}",
-              flush=True)
+        print(
+            f"{step:5.2f} {len(source):9d} {ours_s:7.2f} {floor_s:8.2f} {ours_s / floor_s:6.2f}  "
+            f"{ours_err[0] * 1000:8.3f}/{ours_err[1]:7.4f}  {floor_err[0] * 1000:8.3f}/{floor_err[1]:7.4f}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

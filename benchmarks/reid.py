@@ -5,8 +5,9 @@
 Two sessions of the synthetic demo row are generated, tiled along the row until they hold
 enough fruit, and for each N the first N fruit of both sessions are described (support
 cut + sparse-conv encoder) and matched (attention matcher + greedy). Prints seconds per
-stage (describe covers both sessions), the ratio to the paper's 1.2 s for 200 fruit on a TITAN RTX GPU, and the growth
-relative to the smallest N; CPU s (process time) next to wall seconds shows how much
+stage (describe covers both sessions), the ratio to the paper's 1.2 s for 200 fruit on a
+TITAN RTX GPU, and the growth relative to the smallest N; CPU s (process time) next to
+wall seconds shows how much
 a shared machine slowed the run. Without a trained model an untrained one with the config's
 architecture is timed (the cost does not depend on the weights).
 """
@@ -37,8 +38,12 @@ def tiled_session(points, copies: int, spacing: float):
     """Points and fruit table of ``copies`` side-by-side copies of a session (x shifted)."""
     xyz = np.concatenate([points.xyz + [k * spacing, 0.0, 0.0] for k in range(copies)])
     rgb = np.tile(points.rgb, (copies, 1))
-    inst = np.concatenate([np.where(points.instance > 0, points.instance.astype(np.int64) + k * 100000, 0)
-                           for k in range(copies)])
+    inst = np.concatenate(
+        [
+            np.where(points.instance > 0, points.instance.astype(np.int64) + k * 100000, 0)
+            for k in range(copies)
+        ]
+    )
     fruits = fruits_from_points(xyz, rgb, inst)
     return xyz, rgb, fruits.sort_values("x", kind="stable").reset_index(drop=True)
 
@@ -52,7 +57,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[100, 200, 400, 800])
     parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument("--model", default=None, help="trained model (default: untrained, config architecture)")
+    parser.add_argument(
+        "--model", default=None, help="trained model (default: untrained, config architecture)"
+    )
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -63,11 +70,15 @@ def main() -> None:
     points = [s.points() for s in season.sessions]
     per_copy = min(len(s.fruits) for s in season.sessions)
 
-    print(f"learned re-id on this CPU ({args.threads} torch thread(s)), support radius "
-          f"{model.support.radius} m, voxel {model.support.voxel_size} m, match radius "
-          f"{model.matcher.config.match_radius} m")
-    print(f"{'fruit':>6} {'describe s':>11} {'match s':>8} {'total s':>8} {'CPU s':>7} {'vs paper GPU':>13} "
-          f"{'growth':>7}")
+    print(
+        f"learned re-id on this CPU ({args.threads} torch thread(s)), support radius "
+        f"{model.support.radius} m, voxel {model.support.voxel_size} m, match radius "
+        f"{model.matcher.config.match_radius} m"
+    )
+    print(
+        f"{'fruit':>6} {'describe s':>11} {'match s':>8} {'total s':>8} {'CPU s':>7} {'vs paper GPU':>13} "
+        f"{'growth':>7}"
+    )
     base = None
     for n in args.sizes:
         # The scan grows with the fruit count: as many row copies as N fruit need.
@@ -83,8 +94,11 @@ def main() -> None:
         match(model, cur_desc, cur_xyz, prev_desc, prev_xyz, cur_summary, prev_summary)
         total, cpu = time.perf_counter() - start, time.process_time() - cpu
         base = base or total
-        print(f"{n:>6} {described - start:>11.2f} {total - (described - start):>8.2f} {total:>8.2f} {cpu:>7.2f} "
-              f"{total / PAPER_SECONDS_200:>12.1f}x {total / base:>6.2f}x")
+        print(
+            f"{n:>6} {described - start:>11.2f} {total - (described - start):>8.2f} {total:>8.2f} "
+            f"{cpu:>7.2f} "
+            f"{total / PAPER_SECONDS_200:>12.1f}x {total / base:>6.2f}x"
+        )
 
 
 if __name__ == "__main__":

@@ -62,10 +62,14 @@ def main() -> None:
         net_cpu.append(c1 - c0)
         clu_cpu.append(c2 - c1)
     print(f"inference on {args.points}: {n} points, {len(tiles)} tiles, bandwidth {bandwidth:g} m")
-    print(f"  network    {min(net_s) * per:.3f} s per 100k points wall, {min(net_cpu) * per:.3f} s CPU "
-          f"(paper, TITAN RTX GPU: 0.1 s; wall ratio {min(net_s) * per / 0.1:.1f}x)")
-    print(f"  clustering {min(clu_s) * per:.3f} s per 100k points wall, {min(clu_cpu) * per:.3f} s CPU "
-          "(mean shift + stitching)")
+    print(
+        f"  network    {min(net_s) * per:.3f} s per 100k points wall, {min(net_cpu) * per:.3f} s CPU "
+        f"(paper, TITAN RTX GPU: 0.1 s; wall ratio {min(net_s) * per / 0.1:.1f}x)"
+    )
+    print(
+        f"  clustering {min(clu_s) * per:.3f} s per 100k points wall, {min(clu_cpu) * per:.3f} s CPU "
+        "(mean shift + stitching)"
+    )
     print(f"  load average during the run: {__import__('os').getloadavg()[0]:.1f} (wall times grow with it)")
     print(f"  peak memory {peak_rss_mib():.0f} MiB resident (before inference {rss0:.0f} MiB)")
 
@@ -86,9 +90,11 @@ def main() -> None:
         ours_s += t1 - t0
         sk_s += t2 - t1
         agree.append(adjusted_rand_score(sk.labels_, labels))
-    print(f"mean shift on {n_fruit} shifted fruit points over {len(tiles)} tiles: ours {ours_s:.3f} s, "
-          f"scikit-learn {sk_s:.3f} s (ratio {sk_s / max(ours_s, 1e-9):.1f}x faster); "
-          f"label agreement (ARI) min {min(agree, default=1.0):.4f}")
+    print(
+        f"mean shift on {n_fruit} shifted fruit points over {len(tiles)} tiles: ours {ours_s:.3f} s, "
+        f"scikit-learn {sk_s:.3f} s (ratio {sk_s / max(ours_s, 1e-9):.1f}x faster); "
+        f"label agreement (ARI) min {min(agree, default=1.0):.4f}"
+    )
 
     ckpt = torch.load(args.model, map_location="cpu", weights_only=True)
     if "train_seconds" in ckpt:
@@ -100,8 +106,10 @@ def main() -> None:
         val = [read_points(f"results/points/{s}.parquet") for s in ("week2",)]
         t0 = time.perf_counter()
         result = train_segmenter(train, val, segment_config(json.loads(json.dumps(preset))))
-        print(f"training the {name} preset: {time.perf_counter() - t0:.0f} s with {args.threads} threads "
-              f"(val fruit PQ {result.val_fruit_pq:.1f})")
+        print(
+            f"training the {name} preset: {time.perf_counter() - t0:.0f} s with {args.threads} threads "
+            f"(val fruit PQ {result.val_fruit_pq:.1f})"
+        )
 
 
 if __name__ == "__main__":

@@ -68,9 +68,11 @@ class Ours:
 
     def __init__(self) -> None:
         torch.manual_seed(0)
-        self.net = torch.nn.Sequential(spnn.SubMConv3d(CHANNELS, CHANNELS, 3),
-                                       spnn.SubMConv3d(CHANNELS, CHANNELS, 3),
-                                       spnn.SparseConv3d(CHANNELS, CHANNELS, 2))
+        self.net = torch.nn.Sequential(
+            spnn.SubMConv3d(CHANNELS, CHANNELS, 3),
+            spnn.SubMConv3d(CHANNELS, CHANNELS, 3),
+            spnn.SparseConv3d(CHANNELS, CHANNELS, 2),
+        )
 
     def maps(self, coords: torch.Tensor) -> float:
         x = SparseTensor(coords, torch.zeros(coords.shape[0], CHANNELS))
@@ -96,7 +98,8 @@ class Spconv:
         self.net = sps.SparseSequential(
             sps.SubMConv3d(CHANNELS, CHANNELS, 3, bias=False, indice_key="subm1"),
             sps.SubMConv3d(CHANNELS, CHANNELS, 3, bias=False, indice_key="subm1"),
-            sps.SparseConv3d(CHANNELS, CHANNELS, 2, stride=2, bias=False))
+            sps.SparseConv3d(CHANNELS, CHANNELS, 2, stride=2, bias=False),
+        )
         self.indices = coords.int().contiguous()
         self.shape = (coords[:, 1:].amax(0) + 1).tolist()
         self.batch_size = int(coords[:, 0].max()) + 1
@@ -106,15 +109,27 @@ class Spconv:
 
         def build():
             for k, s, subm in ((3, 1, True), (2, 2, False)):
-                self.ops.get_indice_pairs(self.indices, self.batch_size, self.shape, ConvAlgo.Native,
-                                          [k] * 3, [s] * 3, [k // 2 if subm else 0] * 3, [1] * 3,
-                                          [0] * 3, subm, False)
+                self.ops.get_indice_pairs(
+                    self.indices,
+                    self.batch_size,
+                    self.shape,
+                    ConvAlgo.Native,
+                    [k] * 3,
+                    [s] * 3,
+                    [k // 2 if subm else 0] * 3,
+                    [1] * 3,
+                    [0] * 3,
+                    subm,
+                    False,
+                )
+
         return timed(build)[0]
 
     def step(self, coords: torch.Tensor, feats: torch.Tensor) -> tuple[float, float]:
         f = feats.clone().requires_grad_()
-        t_fwd, out = timed(lambda: self.net(
-            self.sps.SparseConvTensor(f, self.indices, self.shape, self.batch_size)))
+        t_fwd, out = timed(
+            lambda: self.net(self.sps.SparseConvTensor(f, self.indices, self.shape, self.batch_size))
+        )
         t_bwd, _ = timed(lambda: out.features.square().sum().backward())
         return t_fwd, t_bwd
 
@@ -137,8 +152,10 @@ def measure(libs: list, coords: torch.Tensor, repeats: int) -> dict[str, dict[st
 
 def report(title: str, n: int, results: dict[str, dict[str, float]]) -> None:
     clock = "CPU" if CLOCK is time.process_time else "wall"
-    print(f"\n{title}: {n} voxels, {CHANNELS}->{CHANNELS} channels, {torch.get_num_threads()} threads, "
-          f"{clock} time")
+    print(
+        f"\n{title}: {n} voxels, {CHANNELS}->{CHANNELS} channels, {torch.get_num_threads()} threads, "
+        f"{clock} time"
+    )
     print(f"{'library':<18}{'maps s':>9}{'forward s':>11}{'backward s':>12}{'fwd+bwd s':>11}")
     for name, r in results.items():
         print(f"{name:<18}{r['maps']:>9.3f}{r['fwd']:>11.3f}{r['bwd']:>12.3f}{r['total']:>11.3f}")
@@ -148,12 +165,19 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--voxels", type=int, default=600_000)
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--scaling", default="150000,600000,2400000",
-                        help="voxel counts for the scaling of ours (empty: skip)")
+    parser.add_argument(
+        "--scaling",
+        default="150000,600000,2400000",
+        help="voxel counts for the scaling of ours (empty: skip)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0: default)")
-    parser.add_argument("--clock", choices=["wall", "cpu"], default="wall",
-                        help="cpu: process CPU time, steadier on a shared machine (use with --threads 1)")
+    parser.add_argument(
+        "--clock",
+        choices=["wall", "cpu"],
+        default="wall",
+        help="cpu: process CPU time, steadier on a shared machine (use with --threads 1)",
+    )
     args = parser.parse_args()
     global CLOCK
     CLOCK = time.process_time if args.clock == "cpu" else time.perf_counter
@@ -171,8 +195,10 @@ def main() -> None:
     report("ours vs peer", coords.shape[0], results)
     if len(libs) == 2:
         a, b = results[Ours.name], results[Spconv.name]
-        print(f"ratio ours/spconv: maps {a['maps'] / b['maps']:.2f}x, forward {a['fwd'] / b['fwd']:.2f}x, "
-              f"backward {a['bwd'] / b['bwd']:.2f}x, forward+backward {a['total'] / b['total']:.2f}x")
+        print(
+            f"ratio ours/spconv: maps {a['maps'] / b['maps']:.2f}x, forward {a['fwd'] / b['fwd']:.2f}x, "
+            f"backward {a['bwd'] / b['bwd']:.2f}x, forward+backward {a['total'] / b['total']:.2f}x"
+        )
 
     sizes = [int(s) for s in args.scaling.split(",") if s]
     if sizes:
@@ -181,8 +207,10 @@ def main() -> None:
         for size in sizes:
             c = surface_scene(size, args.seed)
             r = measure([ours], c, max(1, args.repeats // 2))[Ours.name]
-            print(f"{c.shape[0]:>10}{r['maps']:>9.3f}{r['fwd']:>11.3f}{r['bwd']:>12.3f}"
-                  f"{1e6 * r['total'] / c.shape[0]:>10.2f}")
+            print(
+                f"{c.shape[0]:>10}{r['maps']:>9.3f}{r['fwd']:>11.3f}{r['bwd']:>12.3f}"
+                f"{1e6 * r['total'] / c.shape[0]:>10.2f}"
+            )
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """Render one synthetic session (top and side view by colour, side view by instance) to a PNG.
 
-    python scripts/render_demo.py [--preset demo] [--seed 0] [--session week1] [--out docs/img/demo_session.png]
+python scripts/render_demo.py [--preset demo] [--seed 0] [--session week1] [--out docs/img/demo_session.png]
 """
 
 from __future__ import annotations
@@ -23,7 +23,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--session", default="week1")
     parser.add_argument("--out", default="docs/img/demo_session.png")
-    parser.add_argument("--zoom-from", type=float, default=0.2, help="start of the close-ups along the row (m)")
+    parser.add_argument(
+        "--zoom-from", type=float, default=0.2, help="start of the close-ups along the row (m)"
+    )
     parser.add_argument("--zoom", type=float, default=0.4, help="length of row (m) in the close-ups")
     args = parser.parse_args()
 
@@ -44,14 +46,20 @@ def main() -> None:
     zoom = (xyz[:, 0] >= args.zoom_from) & (xyz[:, 0] <= args.zoom_from + args.zoom) & (xyz[:, 1] < 0)
     fig = plt.figure(figsize=(13, 12.5), constrained_layout=True)
     grid = fig.add_gridspec(3, 2, height_ratios=[1.0, 1.0, 2.1])
-    axes = [fig.add_subplot(grid[0, :]), fig.add_subplot(grid[1, :]),
-            fig.add_subplot(grid[2, 0]), fig.add_subplot(grid[2, 1])]
+    axes = [
+        fig.add_subplot(grid[0, :]),
+        fig.add_subplot(grid[1, :]),
+        fig.add_subplot(grid[2, 0]),
+        fig.add_subplot(grid[2, 1]),
+    ]
     everything = np.ones(len(xyz), bool)
     span = f"x {args.zoom_from:g}-{args.zoom_from + args.zoom:g} m, y < 0, from -y"
-    views = [("top view, scan colour", 1, rgb, xyz[:, 2], everything, 0.5),
-             ("side view from -y, scan colour", 2, rgb, -xyz[:, 1], everything, 0.5),
-             (f"{span}: scan colour", 2, rgb, -xyz[:, 1], zoom, 5.0),
-             (f"{span}: ground-truth fruit (grey = background)", 2, inst_colour, -xyz[:, 1], zoom, 5.0)]
+    views = [
+        ("top view, scan colour", 1, rgb, xyz[:, 2], everything, 0.5),
+        ("side view from -y, scan colour", 2, rgb, -xyz[:, 1], everything, 0.5),
+        (f"{span}: scan colour", 2, rgb, -xyz[:, 1], zoom, 5.0),
+        (f"{span}: ground-truth fruit (grey = background)", 2, inst_colour, -xyz[:, 1], zoom, 5.0),
+    ]
     for ax, (title, j, colour, depth, pick, size) in zip(axes, views):
         sel = np.flatnonzero(pick)
         sel = sel[np.argsort(depth[sel])]  # draw far points first so near ones stay on top
@@ -65,8 +73,11 @@ def main() -> None:
     for ax in axes[2:]:
         ax.set_ylim(0.72, 1.12)
     n_fruit = len(ids)
-    fig.suptitle(f"fruitpipe synth --preset {args.preset} --seed {args.seed}: {session.name}, "
-                 f"{len(points):,} points, {n_fruit} visible fruit", fontsize=11)
+    fig.suptitle(
+        f"fruitpipe synth --preset {args.preset} --seed {args.seed}: {session.name}, "
+        f"{len(points):,} points, {n_fruit} visible fruit",
+        fontsize=11,
+    )
     fig.savefig(args.out, dpi=90)
 
 

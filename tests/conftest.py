@@ -33,19 +33,37 @@ TEST_SIZES = {"baselines": {"nn": {"trials": 8}}, "segment": {"preset": "tiny"}}
 
 def fruitpipe_cli(*args: str | os.PathLike, cwd: Path | None = None) -> subprocess.CompletedProcess:
     """Run ``fruitpipe ARGS`` as a user would, capturing its output."""
-    return subprocess.run([sys.executable, "-m", "fruitpipe.cli", *map(str, args)], cwd=cwd,
-                          capture_output=True, text=True, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "fruitpipe.cli", *map(str, args)],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
 
 
-def run_snakemake(workdir: Path, *args: str | os.PathLike, config: dict[str, object] | None = None,
-                  check: bool = True, timeout: float = 600) -> subprocess.CompletedProcess:
+def run_snakemake(
+    workdir: Path,
+    *args: str | os.PathLike,
+    config: dict[str, object] | None = None,
+    check: bool = True,
+    timeout: float = 600,
+) -> subprocess.CompletedProcess:
     """Snakemake on the repository's Snakefile in ``workdir`` (its config.yaml, if any, on top).
 
     ``config`` becomes ``--config key=value ...``, placed last because the option takes
     every word after it.
     """
-    command = [str(BIN_DIR / "snakemake"), "--snakefile", str(REPO / "Snakefile"),
-               "--directory", str(workdir), "--cores", "2", "--show-failed-logs"]
+    command = [
+        str(BIN_DIR / "snakemake"),
+        "--snakefile",
+        str(REPO / "Snakefile"),
+        "--directory",
+        str(workdir),
+        "--cores",
+        "2",
+        "--show-failed-logs",
+    ]
     if (workdir / "config.yaml").exists():
         command.append(f"--configfile={workdir / 'config.yaml'}")
     command += [str(a) for a in args]
@@ -53,8 +71,9 @@ def run_snakemake(workdir: Path, *args: str | os.PathLike, config: dict[str, obj
         command += ["--config", *(f"{key}={value}" for key, value in config.items())]
     env = dict(os.environ, PATH=f"{BIN_DIR}{os.pathsep}{os.environ.get('PATH', '')}")
     # Its own process group, so a timeout stops the jobs too, not only Snakemake.
-    with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                          env=env, start_new_session=True) as running:
+    with subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, start_new_session=True
+    ) as running:
         try:
             stdout, stderr = running.communicate(timeout=timeout)
         except subprocess.TimeoutExpired:
@@ -63,12 +82,15 @@ def run_snakemake(workdir: Path, *args: str | os.PathLike, config: dict[str, obj
             raise
     proc = subprocess.CompletedProcess(command, running.returncode, stdout, stderr)
     if check and proc.returncode != 0:
-        raise AssertionError(f"{' '.join(command)} failed ({proc.returncode}):\n"
-                             f"{proc.stdout[-3000:]}\n{proc.stderr[-6000:]}")
+        raise AssertionError(
+            f"{' '.join(command)} failed ({proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-6000:]}"
+        )
     return proc
 
 
-def planned_jobs(workdir: Path, *args: str | os.PathLike, config: dict[str, object] | None = None) -> dict[str, int]:
+def planned_jobs(
+    workdir: Path, *args: str | os.PathLike, config: dict[str, object] | None = None
+) -> dict[str, int]:
     """The jobs a dry run would start, as {rule: count} ({} when everything is up to date)."""
     output = run_snakemake(workdir, "--dry-run", *args, config=config).stdout
     if "Job stats:" not in output:
@@ -86,9 +108,13 @@ def planned_jobs(workdir: Path, *args: str | os.PathLike, config: dict[str, obje
 
 def write_config(workdir: Path, sheet: Path, **sections: object) -> Path:
     """A working directory's config.yaml: the sheet, the seed and the tiny synth preset."""
-    config = {"sessions": str(sheet), "seed": TINY_SEED,
-              "synth": {"preset": "tiny", "out_dir": "results/tiny", "overrides": {}},
-              **TEST_SIZES, **sections}
+    config = {
+        "sessions": str(sheet),
+        "seed": TINY_SEED,
+        "synth": {"preset": "tiny", "out_dir": "results/tiny", "overrides": {}},
+        **TEST_SIZES,
+        **sections,
+    }
     workdir.mkdir(parents=True, exist_ok=True)
     path = workdir / "config.yaml"
     path.write_text(yaml.safe_dump(config, sort_keys=False))
@@ -104,10 +130,20 @@ def read_sheet(path: Path) -> pd.DataFrame:
 def tiny_season(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The tiny preset's season: scans, labels and ``sessions.tsv``, made once."""
     out = tmp_path_factory.mktemp("tiny_season")
-    proc = fruitpipe_cli("synth", "--preset", "tiny", "--seed", str(TINY_SEED),
-                         "--out-dir", out, "--sheet", out / "sessions.tsv")
+    proc = fruitpipe_cli(
+        "synth",
+        "--preset",
+        "tiny",
+        "--seed",
+        str(TINY_SEED),
+        "--out-dir",
+        out,
+        "--sheet",
+        out / "sessions.tsv",
+    )
     assert proc.returncode == 0, proc.stderr  # the sheet names out_dir/FILE: absolute paths
     return out
+
 
 # Snakemake's and the steps' own records (timings, dates, the Optuna study's trial times):
 # they differ between any two runs, so comparisons of two runs leave them out.
@@ -118,8 +154,11 @@ def workflow_products(workdir: Path) -> dict[str, object]:
     """Every file the workflow wrote under results/ but the run records (stray temporary files
     included), as bytes; a model as its weights and settings, without its training wall time."""
     files = sorted(p for p in (workdir / "results").rglob("*") if p.is_file())
-    return {str(p.relative_to(workdir)): comparable(p) for p in files
-            if not str(p.relative_to(workdir)).startswith(RECORDS)}
+    return {
+        str(p.relative_to(workdir)): comparable(p)
+        for p in files
+        if not str(p.relative_to(workdir)).startswith(RECORDS)
+    }
 
 
 def comparable(path: Path) -> object:

@@ -13,16 +13,28 @@ from fruitpipe.baselines.tune import pooled_mf1, tune_threshold
 def fruit_table(ids, centres):
     centres = np.asarray(centres, dtype=float).reshape(-1, 3)
     n = len(centres)
-    return pd.DataFrame({"fruit_id": np.asarray(ids, dtype=np.uint32), "x": centres[:, 0], "y": centres[:, 1],
-                         "z": centres[:, 2], "radius": np.full(n, 0.015), "n_points": np.full(n, 100),
-                         "red": np.zeros(n, np.float32), "green": np.zeros(n, np.float32),
-                         "blue": np.zeros(n, np.float32), "confidence": np.ones(n, np.float32)})
+    return pd.DataFrame(
+        {
+            "fruit_id": np.asarray(ids, dtype=np.uint32),
+            "x": centres[:, 0],
+            "y": centres[:, 1],
+            "z": centres[:, 2],
+            "radius": np.full(n, 0.015),
+            "n_points": np.full(n, 100),
+            "red": np.zeros(n, np.float32),
+            "green": np.zeros(n, np.float32),
+            "blue": np.zeros(n, np.float32),
+            "confidence": np.ones(n, np.float32),
+        }
+    )
 
 
 def test_nearest_is_greedy_closest_first():
     previous = [[0.0, 0, 0], [0.05, 0, 0]]
-    current = [[0.03, 0, 0],   # 0.03 from p0, 0.02 from p1
-                [0.06, 0, 0]]  # 0.01 from p1: the closest pair, taken first
+    current = [
+        [0.03, 0, 0],  # 0.03 from p0, 0.02 from p1
+        [0.06, 0, 0],
+    ]  # 0.01 from p1: the closest pair, taken first
     choice, dist = nearest_neighbour_assign(previous, current, threshold=0.04)
     np.testing.assert_array_equal(choice, [0, 1])
     np.testing.assert_allclose(dist, [0.03, 0.01])
@@ -32,7 +44,9 @@ def test_nearest_leaves_fruit_beyond_threshold_unmatched():
     choice, dist = nearest_neighbour_assign([[0.0, 0, 0]], [[0.05, 0, 0], [0.5, 0, 0]], threshold=0.1)
     np.testing.assert_array_equal(choice, [0, NO_MATCH])
     assert np.isnan(dist[1])
-    matches = match_nearest(fruit_table([7], [[0, 0, 0]]), fruit_table([1, 2], [[0.05, 0, 0], [0.5, 0, 0]]), 0.1)
+    matches = match_nearest(
+        fruit_table([7], [[0, 0, 0]]), fruit_table([1, 2], [[0.05, 0, 0], [0.5, 0, 0]]), 0.1
+    )
     assert matches["previous_fruit_id"].tolist()[0] == 7 and pd.isna(matches["previous_fruit_id"].iloc[1])
     assert matches["probability"].iloc[0] == pytest.approx(0.5)
 
@@ -55,7 +69,9 @@ def gap_scene(seed=0):
     step = rng.normal(size=(25, 3))
     step *= rng.uniform(0.004, 0.012, size=(25, 1)) / np.linalg.norm(step, axis=1, keepdims=True)
     new = grid[:5] + np.array([0.0, 0.0, 0.05])
-    current = fruit_table(np.concatenate([kept + 1, np.arange(100, 105)]), np.vstack([grid[kept] + step, new]))
+    current = fruit_table(
+        np.concatenate([kept + 1, np.arange(100, 105)]), np.vstack([grid[kept] + step, new])
+    )
     return previous, current
 
 
@@ -73,7 +89,9 @@ def test_tuned_epsilon_sits_in_the_gap_and_the_study_is_reused(tmp_path):
     assert 0.012 < result.threshold < 0.05
     assert result.mF1 == pytest.approx(1.0)
     again = tune_threshold(pairs, storage, low=0.002, high=0.2, n_trials=30, seed=0)
-    assert again.n_trials == 30 and again.threshold == result.threshold and again.study_name == result.study_name
+    assert (
+        again.n_trials == 30 and again.threshold == result.threshold and again.study_name == result.study_name
+    )
 
 
 def test_sector_histogram_by_hand():
@@ -85,7 +103,7 @@ def test_sector_histogram_by_hand():
     # from (0.1, 0, 0) the origin lies at azimuth pi -> the last slice 7: bin 23.
     assert 23 in np.flatnonzero(hist[1])
     assert hist[3].sum() == 0  # nothing within the radius
-    assert hist.sum() == 6     # three neighbouring pairs, counted from both ends
+    assert hist.sum() == 6  # three neighbouring pairs, counted from both ends
 
 
 def test_riccardi_invariant_to_translating_the_scene():
@@ -94,7 +112,9 @@ def test_riccardi_invariant_to_translating_the_scene():
     current = previous[5:] + rng.normal(scale=0.004, size=(35, 3))
     params = RiccardiParams()
     shift = np.array([12.5, -3.25, 7.0])
-    np.testing.assert_array_equal(sector_histograms(previous, params), sector_histograms(previous + shift, params))
+    np.testing.assert_array_equal(
+        sector_histograms(previous, params), sector_histograms(previous + shift, params)
+    )
     a, da = riccardi_assign(previous, current, params)
     b, db = riccardi_assign(previous + shift, current + shift, params)
     np.testing.assert_array_equal(a, b)
@@ -104,16 +124,20 @@ def test_riccardi_invariant_to_translating_the_scene():
 def test_riccardi_recovers_a_moved_scene_and_has_no_no_match():
     rng = np.random.default_rng(6)
     previous = rng.uniform(0, 0.6, size=(40, 3))
-    current = np.vstack([previous[:35] + rng.normal(scale=0.003, size=(35, 3)),
-                         previous[35:] + [0.0, 0.0, 0.02]])  # 5 "new" fruit right where picked ones were
+    current = np.vstack(
+        [previous[:35] + rng.normal(scale=0.003, size=(35, 3)), previous[35:] + [0.0, 0.0, 0.02]]
+    )  # 5 "new" fruit right where picked ones were
     choice, _ = riccardi_assign(previous, current, RiccardiParams())
     assert (choice[:35] == np.arange(35)).mean() > 0.9
     assert (choice[35:] != NO_MATCH).all()  # without a no-match decision they are matched anyway
 
 
 def test_riccardi_gate_leaves_far_fruit_unmatched():
-    matches = match_riccardi(fruit_table([1], [[0, 0, 0]]), fruit_table([5, 6], [[0.01, 0, 0], [1.0, 0, 0]]),
-                             RiccardiParams(gate=0.05))
+    matches = match_riccardi(
+        fruit_table([1], [[0, 0, 0]]),
+        fruit_table([5, 6], [[0.01, 0, 0], [1.0, 0, 0]]),
+        RiccardiParams(gate=0.05),
+    )
     assert matches["previous_fruit_id"].iloc[0] == 1 and pd.isna(matches["previous_fruit_id"].iloc[1])
 
 

@@ -71,12 +71,16 @@ def test_unknown_extension(tmp_path, capsys):
     assert str(scan) in line and "unknown scan file extension '.xyz'" in line
 
 
-@pytest.mark.parametrize("make", [
-    lambda d: truncate(write_las(d / "scan.las")),
-    lambda d: truncate(write_las(d / "scan.laz")),
-    lambda d: truncate(write_e57(d / "scan.e57", 5000)),
-    lambda d: truncate(write_ply(d / "scan.ply", 500)),
-], ids=["las", "laz", "e57", "ply"])
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda d: truncate(write_las(d / "scan.las")),
+        lambda d: truncate(write_las(d / "scan.laz")),
+        lambda d: truncate(write_e57(d / "scan.e57", 5000)),
+        lambda d: truncate(write_ply(d / "scan.ply", 500)),
+    ],
+    ids=["las", "laz", "e57", "ply"],
+)
 def test_truncated_file(tmp_path, capsys, make):
     scan = make(tmp_path)
     line = run_ingest(tmp_path, capsys, scan)
@@ -91,11 +95,15 @@ def test_corrupt_file(tmp_path, capsys, suffix):
     assert str(scan) in line and ("corrupt" in line or "not a readable" in line)
 
 
-@pytest.mark.parametrize("make", [
-    lambda d: write_las(d / "scan.las", 0),
-    lambda d: write_e57(d / "scan.e57", 0),
-    lambda d: write_ply(d / "scan.ply", 0),
-], ids=["las", "e57", "ply"])
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda d: write_las(d / "scan.las", 0),
+        lambda d: write_e57(d / "scan.e57", 0),
+        lambda d: write_ply(d / "scan.ply", 0),
+    ],
+    ids=["las", "e57", "ply"],
+)
 def test_no_points(tmp_path, capsys, make):
     scan = make(tmp_path)
     line = run_ingest(tmp_path, capsys, scan)
@@ -129,7 +137,9 @@ def test_labels_file_missing_or_not_parquet(tmp_path, capsys):
     labels = tmp_path / "labels.parquet"
     assert f"{labels}: no such labels file" in run_ingest(tmp_path, capsys, scan, "--labels", str(labels))
     labels.write_text("instance\n1\n")
-    assert f"{labels}: not a readable Parquet labels file" in run_ingest(tmp_path, capsys, scan, "--labels", str(labels))
+    assert f"{labels}: not a readable Parquet labels file" in run_ingest(
+        tmp_path, capsys, scan, "--labels", str(labels)
+    )
 
 
 def test_negative_labels(tmp_path, capsys):
@@ -145,7 +155,9 @@ def test_embedded_labels_absent(tmp_path, capsys):
     line = run_ingest(tmp_path, capsys, scan, "--labels", "embedded")
     assert f"{scan}: no per-point 'instance' field in the file" in line
     e57 = write_e57(tmp_path / "scan.e57", 10)
-    assert f"{e57}: E57 has no per-point instance field" in run_ingest(tmp_path, capsys, e57, "--labels", "embedded")
+    assert f"{e57}: E57 has no per-point instance field" in run_ingest(
+        tmp_path, capsys, e57, "--labels", "embedded"
+    )
 
 
 def test_failed_ingest_keeps_an_earlier_output(tmp_path, capsys):

@@ -58,13 +58,16 @@ def test_e57_two_scans_with_poses_and_sidecar_labels(tmp_path):
     import pye57
 
     scans = []
-    for i, (quat_wxyz, shift) in enumerate([((0.9, 0.1, -0.3, 0.2), (4.0, 5.0, 6.0)),
-                                             ((1.0, 0.0, 0.0, 0.0), (-1.0, 0.5, 2.0))]):
+    for i, (quat_wxyz, shift) in enumerate(
+        [((0.9, 0.1, -0.3, 0.2), (4.0, 5.0, 6.0)), ((1.0, 0.0, 0.0, 0.0), (-1.0, 0.5, 2.0))]
+    ):
         n = 40 + 10 * i
         q = np.array(quat_wxyz) / np.linalg.norm(quat_wxyz)
         data = {
-            "cartesianX": RNG.uniform(-2, 2, n), "cartesianY": RNG.uniform(-2, 2, n),
-            "cartesianZ": RNG.uniform(0, 1, n), "intensity": RNG.uniform(0.1, 0.9, n),
+            "cartesianX": RNG.uniform(-2, 2, n),
+            "cartesianY": RNG.uniform(-2, 2, n),
+            "cartesianZ": RNG.uniform(0, 1, n),
+            "intensity": RNG.uniform(0.1, 0.9, n),
             "colorRed": RNG.integers(0, 256, n).astype(np.uint8),
             "colorGreen": RNG.integers(0, 256, n).astype(np.uint8),
             "colorBlue": RNG.integers(0, 256, n).astype(np.uint8),
@@ -91,8 +94,14 @@ def test_e57_two_scans_with_poses_and_sidecar_labels(tmp_path):
         intensity.append((stored - low) / (high - low))
         valid.append(data["cartesianInvalidState"] == 0)
     valid = np.concatenate(valid)
-    expect_columns(frame, np.concatenate(xyz)[valid], np.concatenate(rgb)[valid],
-                   np.concatenate(intensity)[valid], labels[valid], atol=1e-9)
+    expect_columns(
+        frame,
+        np.concatenate(xyz)[valid],
+        np.concatenate(rgb)[valid],
+        np.concatenate(intensity)[valid],
+        labels[valid],
+        atol=1e-9,
+    )
     assert frame.attrs["fruitpipe.dropped_invalid"] == str(int((~valid).sum()))
     assert frame.attrs["fruitpipe.point_count"] == str(int(valid.sum()))
     assert frame.attrs["fruitpipe.e57_scans"] == "2"
@@ -112,7 +121,12 @@ def write_custom_e57(path: Path, fields: dict, prototype: dict, limits: dict, po
         for group, values in limits.items():
             node = libe57.StructureNode(imf)
             for key, value in values.items():
-                node.set(key, libe57.IntegerNode(imf, value) if isinstance(value, int) else libe57.FloatNode(imf, value))
+                node.set(
+                    key,
+                    libe57.IntegerNode(imf, value)
+                    if isinstance(value, int)
+                    else libe57.FloatNode(imf, value),
+                )
             scan.set(group, node)
         if pose is not None:
             pose_node = libe57.StructureNode(imf)
@@ -148,17 +162,33 @@ def test_e57_spherical_16bit_colour_integer_intensity_pose(tmp_path):
     raw_intensity = RNG.integers(0, 4096, n).astype(np.uint16)
     state = np.zeros(n, np.int8)
     state[[3, 10]] = 1
-    fields = {"sphericalRange": r, "sphericalAzimuth": az, "sphericalElevation": el,
-              "colorRed": colour[:, 0], "colorGreen": colour[:, 1], "colorBlue": colour[:, 2],
-              "intensity": raw_intensity, "sphericalInvalidState": state}
+    fields = {
+        "sphericalRange": r,
+        "sphericalAzimuth": az,
+        "sphericalElevation": el,
+        "colorRed": colour[:, 0],
+        "colorGreen": colour[:, 1],
+        "colorBlue": colour[:, 2],
+        "intensity": raw_intensity,
+        "sphericalInvalidState": state,
+    }
     double = lambda imf: libe57.FloatNode(imf, 0.0, libe57.FloatPrecision.E57_DOUBLE)  # noqa: E731
-    prototype = {"sphericalRange": double, "sphericalAzimuth": double, "sphericalElevation": double,
-                 **{f"color{c}": (lambda imf: libe57.IntegerNode(imf, 0, 0, 65535)) for c in ("Red", "Green", "Blue")},
-                 "intensity": lambda imf: libe57.IntegerNode(imf, 0, 0, 4095),
-                 "sphericalInvalidState": lambda imf: libe57.IntegerNode(imf, 0, 0, 2)}
-    limits = {"colorLimits": {f"color{c}{m}": v for c in ("Red", "Green", "Blue")
-                              for m, v in (("Minimum", 0), ("Maximum", 65535))},
-              "intensityLimits": {"intensityMinimum": 0.0, "intensityMaximum": 4095.0}}
+    prototype = {
+        "sphericalRange": double,
+        "sphericalAzimuth": double,
+        "sphericalElevation": double,
+        **{f"color{c}": (lambda imf: libe57.IntegerNode(imf, 0, 0, 65535)) for c in ("Red", "Green", "Blue")},
+        "intensity": lambda imf: libe57.IntegerNode(imf, 0, 0, 4095),
+        "sphericalInvalidState": lambda imf: libe57.IntegerNode(imf, 0, 0, 2),
+    }
+    limits = {
+        "colorLimits": {
+            f"color{c}{m}": v
+            for c in ("Red", "Green", "Blue")
+            for m, v in (("Minimum", 0), ("Maximum", 65535))
+        },
+        "intensityLimits": {"intensityMinimum": 0.0, "intensityMaximum": 4095.0},
+    }
     q = np.array([0.5, 0.5, 0.5, 0.5])
     path = tmp_path / "spherical.e57"
     write_custom_e57(path, fields, prototype, limits, pose=(q, (1.0, 2.0, 3.0)))
@@ -178,11 +208,20 @@ def test_e57_scan_without_colour_gets_grey_and_intensity_needs_every_scan(tmp_pa
     import pye57
 
     path = tmp_path / "mixed.e57"
-    coloured = {"cartesianX": np.array([0.0, 1.0]), "cartesianY": np.array([0.0, 0.0]),
-                "cartesianZ": np.array([0.0, 0.5]), "colorRed": np.array([10, 20], np.uint8),
-                "colorGreen": np.array([30, 40], np.uint8), "colorBlue": np.array([50, 60], np.uint8)}
-    plain = {"cartesianX": np.array([2.0]), "cartesianY": np.array([3.0]), "cartesianZ": np.array([4.0]),
-             "intensity": np.array([0.5])}
+    coloured = {
+        "cartesianX": np.array([0.0, 1.0]),
+        "cartesianY": np.array([0.0, 0.0]),
+        "cartesianZ": np.array([0.0, 0.5]),
+        "colorRed": np.array([10, 20], np.uint8),
+        "colorGreen": np.array([30, 40], np.uint8),
+        "colorBlue": np.array([50, 60], np.uint8),
+    }
+    plain = {
+        "cartesianX": np.array([2.0]),
+        "cartesianY": np.array([3.0]),
+        "cartesianZ": np.array([4.0]),
+        "intensity": np.array([0.5]),
+    }
     with pye57.E57(str(path), mode="w") as e57:
         e57.write_scan_raw(coloured)
         e57.write_scan_raw(plain)
@@ -194,9 +233,16 @@ def test_e57_scan_without_colour_gets_grey_and_intensity_needs_every_scan(tmp_pa
 
 
 def vertex_array(n: int, colour_dtype: str, extra: bool = True) -> np.ndarray:
-    dtype = [("x", "f8"), ("y", "f8"), ("z", "f8"),
-             ("red", colour_dtype), ("green", colour_dtype), ("blue", colour_dtype),
-             ("intensity", "u2"), ("instance", "i4")]
+    dtype = [
+        ("x", "f8"),
+        ("y", "f8"),
+        ("z", "f8"),
+        ("red", colour_dtype),
+        ("green", colour_dtype),
+        ("blue", colour_dtype),
+        ("intensity", "u2"),
+        ("instance", "i4"),
+    ]
     if extra:
         dtype.append(("confidence", "f4"))
     vertex = np.zeros(n, dtype)
@@ -217,8 +263,11 @@ def test_ply_encodings_and_colour_types(tmp_path, encoding, colour_dtype):
     faces = np.array([([0, 1, 2],), ([2, 3, 4],)], dtype=[("vertex_indices", "i4", (3,))])
     elements = [PlyElement.describe(vertex, "vertex"), PlyElement.describe(faces, "face")]
     path = tmp_path / "scan.ply"
-    PlyData(elements, text=encoding == "ascii",
-            byte_order={"ascii": "=", "binary_little_endian": "<", "binary_big_endian": ">"}[encoding]).write(str(path))
+    PlyData(
+        elements,
+        text=encoding == "ascii",
+        byte_order={"ascii": "=", "binary_little_endian": "<", "binary_big_endian": ">"}[encoding],
+    ).write(str(path))
 
     frame = ingest(tmp_path, path, "--labels", "embedded")
 
@@ -234,8 +283,10 @@ def test_ply_sized_type_names_without_colour_or_labels(tmp_path):
     vertex = np.zeros(4, [("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("intensity", "<f4")])
     vertex["x"], vertex["y"], vertex["z"] = [0, 1, 2, 3], [4, 5, 6, 7], [8, 9, 10, 11.5]
     vertex["intensity"] = [0.0, 0.25, 0.5, 1.0]
-    header = ("ply\nformat binary_little_endian 1.0\nelement vertex 4\n"
-              "property float32 x\nproperty float32 y\nproperty float32 z\nproperty float32 intensity\nend_header\n")
+    header = (
+        "ply\nformat binary_little_endian 1.0\nelement vertex 4\n"
+        "property float32 x\nproperty float32 y\nproperty float32 z\nproperty float32 intensity\nend_header\n"
+    )
     path = tmp_path / "sized.ply"
     path.write_bytes(header.encode() + vertex.tobytes())
     frame = ingest(tmp_path, path)
@@ -248,7 +299,10 @@ def test_ply_header_lines_with_trailing_spaces_are_read(tmp_path, binary):
     spaces = np.frombuffer(b"  \t?", "<f4")[0]  # binary data that begins with whitespace bytes
     xyz = np.array([[spaces, spaces, spaces], [-1.0, 0.5, 2.0]], "<f4")
     encoding = "binary_little_endian" if binary else "ascii"
-    header = f"ply \nformat {encoding} 1.0\nelement vertex 2 \nproperty float x\nproperty float y\nproperty float z \nend_header\n"
+    header = (
+        f"ply \nformat {encoding} 1.0\nelement vertex 2 \n"
+        "property float x\nproperty float y\nproperty float z \nend_header\n"
+    )
     body = xyz.tobytes() if binary else b"".join(b" ".join(b"%.9g" % v for v in row) + b" \n" for row in xyz)
     path = tmp_path / "spaces.ply"
     path.write_bytes(header.encode() + body)
@@ -266,8 +320,13 @@ def test_ply_nan_points_are_dropped_and_counted(tmp_path, capsys):
     keep = np.ones(10, bool)
     keep[[2, 5, 7]] = False
     rgb = np.stack([vertex[c] for c in ("red", "green", "blue")], 1)
-    expect_columns(frame, np.stack([vertex[c] for c in "xyz"], 1)[keep], rgb[keep],
-                   (vertex["intensity"] / 65535.0)[keep], vertex["instance"][keep])
+    expect_columns(
+        frame,
+        np.stack([vertex[c] for c in "xyz"], 1)[keep],
+        rgb[keep],
+        (vertex["intensity"] / 65535.0)[keep],
+        vertex["instance"][keep],
+    )
     assert frame.attrs["fruitpipe.dropped_invalid"] == "3"
     assert frame.attrs["fruitpipe.dropped_nonfinite"] == "3"
     assert "dropped 3 of 10 points" in capsys.readouterr().err
@@ -279,8 +338,9 @@ def test_ply_nan_points_are_dropped_and_counted(tmp_path, capsys):
 LAS_VERSIONS = {0: "1.2", 1: "1.2", 2: "1.2", 3: "1.2", 4: "1.3", 5: "1.3"}
 
 
-def write_las(path: Path, point_format: int, version: str, colour_top: int, n: int = 50,
-              instance: bool = False) -> dict:
+def write_las(
+    path: Path, point_format: int, version: str, colour_top: int, n: int = 50, instance: bool = False
+) -> dict:
     header = laspy.LasHeader(point_format=point_format, version=version)
     header.scales = np.array([0.001, 0.01, 0.0001])
     header.offsets = np.array([1000.0, -2000.0, 5.0])
@@ -315,7 +375,9 @@ def test_las_every_point_format(tmp_path, point_format):
     path = tmp_path / "scan.las"
     expected = write_las(path, point_format, version, colour_top=65535, instance=True)
     frame = ingest(tmp_path, path, "--labels", "embedded")
-    expect_columns(frame, expected["xyz"], expected["rgb"], expected["intensity"], expected["instance"], atol=1e-9)
+    expect_columns(
+        frame, expected["xyz"], expected["rgb"], expected["intensity"], expected["instance"], atol=1e-9
+    )
     assert frame.attrs["fruitpipe.las_point_format"] == str(point_format)
     assert frame.attrs["fruitpipe.las_version"] == version
 
@@ -334,7 +396,9 @@ def test_laz_14_pf7_16_bit_colour_with_labels(tmp_path):
     path = tmp_path / "scan.laz"
     expected = write_las(path, 7, "1.4", colour_top=65535, n=3000, instance=True)
     frame = ingest(tmp_path, path, "--labels", "embedded")
-    expect_columns(frame, expected["xyz"], expected["rgb"], expected["intensity"], expected["instance"], atol=1e-9)
+    expect_columns(
+        frame, expected["xyz"], expected["rgb"], expected["intensity"], expected["instance"], atol=1e-9
+    )
 
 
 def test_metadata_names_the_source(tmp_path):

@@ -15,9 +15,26 @@ def test_inspection_laz_round_trip(tmp_path):
     points = tmp_path / "w1.parquet"
     write_points(points, PointTable(xyz, rng.integers(0, 256, (100, 3), dtype=np.uint8), instance=instance))
     tracks = tmp_path / "fruits.csv"
-    pd.DataFrame({"track_id": [7, 9, 1], "session": ["w1", "w1", "w0"], "fruit_id": [3, 5, 3]}).to_csv(tracks, index=False)
+    pd.DataFrame({"track_id": [7, 9, 1], "session": ["w1", "w1", "w0"], "fruit_id": [3, 5, 3]}).to_csv(
+        tracks, index=False
+    )
     out = tmp_path / "inspect" / "w1.laz"
-    assert main(["inspect", "--points", str(points), "--tracks", str(tracks), "--session", "w1", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "inspect",
+                "--points",
+                str(points),
+                "--tracks",
+                str(tracks),
+                "--session",
+                "w1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     las = laspy.read(out)
     np.testing.assert_allclose(np.stack([las.x, las.y, las.z], axis=1), xyz, atol=1e-4)
     assert np.array_equal(las["instance"], instance)
@@ -27,8 +44,21 @@ def test_inspection_laz_round_trip(tmp_path):
 
 def test_a_missing_tracks_table_is_a_one_line_error(tmp_path, capsys):
     points = tmp_path / "w1.parquet"
-    write_points(points, PointTable(np.zeros((3, 3)), np.zeros((3, 3), np.uint8), instance=np.ones(3, np.uint32)))
+    write_points(
+        points, PointTable(np.zeros((3, 3)), np.zeros((3, 3), np.uint8), instance=np.ones(3, np.uint32))
+    )
     out = tmp_path / "w1.laz"
-    code = main(["inspect", "--points", str(points), "--tracks", str(tmp_path / "none.csv"),
-                 "--session", "w1", "--out", str(out)])
+    code = main(
+        [
+            "inspect",
+            "--points",
+            str(points),
+            "--tracks",
+            str(tmp_path / "none.csv"),
+            "--session",
+            "w1",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 2 and "none.csv: no such file" in capsys.readouterr().err and not out.exists()

@@ -22,22 +22,34 @@ from pathlib import Path
 
 import pytest
 import yaml
-
 from conftest import read_sheet, run_snakemake, write_config
 
 # The furthest end products that run end to end; the settings keep them test-sized.
 TARGETS = ["results/reid_metrics.csv"]
-SETTINGS = {"reid_eval": {"methods": ["nn", "riccardi", "attention"], "instances": ["ground_truth"]},
-            "reid": {"train": {"steps": 4, "eval_every": 2}}}
+SETTINGS = {
+    "reid_eval": {"methods": ["nn", "riccardi", "attention"], "instances": ["ground_truth"]},
+    "reid": {"train": {"steps": 4, "eval_every": 2}},
+}
 # A knob of each training step in TARGETS' graph, the rule that trains with it, and the
 # number of jobs a retraining must re-run, per rule (n = the scored test sessions).
 TRAINING_CHANGES = [
-    ({"baselines": {"nn": {"trials": 9}}}, "tune_nn",
-     lambda n: {"tune_nn": 1, "match_nn": n, "evaluate_reid": n, "aggregate_reid": 1}),
+    (
+        {"baselines": {"nn": {"trials": 9}}},
+        "tune_nn",
+        lambda n: {"tune_nn": 1, "match_nn": n, "evaluate_reid": n, "aggregate_reid": 1},
+    ),
     # Descriptors of the n test weeks and of the weeks before them (n + 1 in a row of weeks).
-    ({"reid": {"train": {"steps": 5}}}, "train_matcher",
-     lambda n: {"train_matcher": 1, "describe": n + 1, "match_attention": n, "evaluate_reid": n,
-                "aggregate_reid": 1}),
+    (
+        {"reid": {"train": {"steps": 5}}},
+        "train_matcher",
+        lambda n: {
+            "train_matcher": 1,
+            "describe": n + 1,
+            "match_attention": n,
+            "evaluate_reid": n,
+            "aggregate_reid": 1,
+        },
+    ),
 ]
 MODELS = "results/models/"
 JOB = re.compile(r"^(?:local)?rule (\w+):$")
@@ -100,8 +112,11 @@ def season(tmp_path_factory: pytest.TempPathFactory, tiny_season: Path):
 
 def test_a_new_row_plans_its_chain_its_pair_and_the_tables(season):
     added = season["full"].session.iloc[-1]
-    expected = {key(j) for j in season["every_job"]
-                if j["wildcards"].get("session") == added or ("session" not in j["wildcards"] and not trains(j))}
+    expected = {
+        key(j)
+        for j in season["every_job"]
+        if j["wildcards"].get("session") == added or ("session" not in j["wildcards"] and not trains(j))
+    }
     got = [key(j) for j in season["new_week"]]
     assert sorted(got) == sorted(expected)
     assert ("ingest", (("session", added),)) in got
@@ -119,10 +134,13 @@ def test_a_replaced_test_scan_plans_only_that_session(season, tmp_path):
     sheet.to_csv(tmp_path / "sessions.tsv", sep="\t", index=False)
 
     products = re.compile(rf"/{re.escape(changed)}(\.parquet|/)")  # the changed session's files
-    expected = {key(j) for j in season["every_job"]
-                if j["wildcards"].get("session") == changed
-                or (j["wildcards"].get("session") == after and any(products.search(f"/{p}") for p in j["input"]))
-                or ("session" not in j["wildcards"] and not trains(j))}
+    expected = {
+        key(j)
+        for j in season["every_job"]
+        if j["wildcards"].get("session") == changed
+        or (j["wildcards"].get("session") == after and any(products.search(f"/{p}") for p in j["input"]))
+        or ("session" not in j["wildcards"] and not trains(j))
+    }
     jobs = plan(workdir, *TARGETS, config={"sessions": tmp_path / "sessions.tsv"})
     assert sorted(key(j) for j in jobs) == sorted(expected)
     assert ("ingest", (("session", changed),)) in {key(j) for j in jobs}
@@ -133,7 +151,9 @@ def test_a_replaced_test_scan_plans_only_that_session(season, tmp_path):
 def test_a_changed_training_parameter_retrains(season, tmp_path, change, rule, reruns):
     # One file with the whole changed config: a second --configfile would replace the first.
     override = tmp_path / "config.yaml"
-    override.write_text(yaml.safe_dump(merged(yaml.safe_load((season["workdir"] / "config.yaml").read_text()), change)))
+    override.write_text(
+        yaml.safe_dump(merged(yaml.safe_load((season["workdir"] / "config.yaml").read_text()), change))
+    )
     jobs = plan(season["workdir"], f"--configfile={override}", *TARGETS, config={"sessions": season["whole"]})
     counts = {}
     for job in jobs:

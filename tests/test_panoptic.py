@@ -52,8 +52,9 @@ def test_accumulation_equals_concatenation():
     ev = PanopticEvaluator()
     ev.add(gt, pred)
     ev.add(gt, pred + (pred > 0) * 10)
-    both = panoptic_scores(np.concatenate([gt, gt + (gt > 0) * 100]),
-                           np.concatenate([pred, pred + (pred > 0) * 10]))
+    both = panoptic_scores(
+        np.concatenate([gt, gt + (gt > 0) * 100]), np.concatenate([pred, pred + (pred > 0) * 10])
+    )
     assert ev.scores()["average"].pq == pytest.approx(both["average"].pq)
 
 

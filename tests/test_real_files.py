@@ -13,33 +13,65 @@ import pytest
 from fruitpipe.cli import main
 from fruitpipe.io.points import read_points
 
-REAL = Path(os.environ.get("FRUITPIPE_REAL_DATA", Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "real"))
+REAL = Path(
+    os.environ.get(
+        "FRUITPIPE_REAL_DATA", Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "real"
+    )
+)
 pytestmark = pytest.mark.skipif(not (REAL / "SOURCES.md").is_file(), reason=f"no real data folder at {REAL}")
 
 # Point counts from SOURCES.md (E57 XML / LAS and PLY headers, confirmed there by independent reads).
 COUNTS = {
-    "e57_bunny_double.e57": 30571, "e57_bunny_scaledint19.e57": 30571, "e57_bunny_scaledint32.e57": 30571,
-    "e57_cloudcompare_pump_segment_rgb_intensity.e57": 1220, "e57_faro_subsampled_rgb.e57": 2090,
-    "e57_las2e57_rgb16.e57": 153, "e57_pdal_two_scans_rgb_intensity.e57": 2 + 4,
-    "e57_pumpA_tls_rgb_intensity_rowcol.e57": 155201, "e57_pye57_normals_ext.e57": 2,
-    "e57_pye57_pose_translation_only.e57": 4, "e57_scaledint_intensity.e57": 2, "e57_tiny_with_images2d.e57": 2,
-    "las12_pf2_rgb_single_point.las": 1, "las12_pf3_rgb16_offsets_lastools.las": 2732,
-    "las12_pf3_rgb_simple.las": 1065, "las13_pf1_vegetation_mms.las": 10683, "las14_pf3_extrabytes.las": 1065,
-    "las14_pf7_rgb16_nontrivial_scale.las": 22600, "laz12_pf3_autzen_110k.laz": 110000,
-    "laz12_pf3_rgb_simple.laz": 1065, "laz14_pf7_copc_rgb.laz": 1065, "laz14_pf8_rgbnir_extrabytes.laz": 37805,
-    "ply_ascii_diamond_normals_rgba_faces.ply": 6, "ply_ascii_stanford_bunny_confidence_intensity.ply": 8171,
-    "ply_ascii_trailing_spaces.ply": 3, "ply_bin_cloudcompare_xyz.ply": 3, "ply_bin_diamond_rgb_normals_faces.ply": 6,
-    "ply_bin_s3dis_hallway_rgb_classification.ply": 85855, "ply_bin_sized_types_classification.ply": 5,
+    "e57_bunny_double.e57": 30571,
+    "e57_bunny_scaledint19.e57": 30571,
+    "e57_bunny_scaledint32.e57": 30571,
+    "e57_cloudcompare_pump_segment_rgb_intensity.e57": 1220,
+    "e57_faro_subsampled_rgb.e57": 2090,
+    "e57_las2e57_rgb16.e57": 153,
+    "e57_pdal_two_scans_rgb_intensity.e57": 2 + 4,
+    "e57_pumpA_tls_rgb_intensity_rowcol.e57": 155201,
+    "e57_pye57_normals_ext.e57": 2,
+    "e57_pye57_pose_translation_only.e57": 4,
+    "e57_scaledint_intensity.e57": 2,
+    "e57_tiny_with_images2d.e57": 2,
+    "las12_pf2_rgb_single_point.las": 1,
+    "las12_pf3_rgb16_offsets_lastools.las": 2732,
+    "las12_pf3_rgb_simple.las": 1065,
+    "las13_pf1_vegetation_mms.las": 10683,
+    "las14_pf3_extrabytes.las": 1065,
+    "las14_pf7_rgb16_nontrivial_scale.las": 22600,
+    "laz12_pf3_autzen_110k.laz": 110000,
+    "laz12_pf3_rgb_simple.laz": 1065,
+    "laz14_pf7_copc_rgb.laz": 1065,
+    "laz14_pf8_rgbnir_extrabytes.laz": 37805,
+    "ply_ascii_diamond_normals_rgba_faces.ply": 6,
+    "ply_ascii_stanford_bunny_confidence_intensity.ply": 8171,
+    "ply_ascii_trailing_spaces.ply": 3,
+    "ply_bin_cloudcompare_xyz.ply": 3,
+    "ply_bin_diamond_rgb_normals_faces.ply": 6,
+    "ply_bin_s3dis_hallway_rgb_classification.ply": 85855,
+    "ply_bin_sized_types_classification.ply": 5,
 }
 HAS_INTENSITY = {n for n in COUNTS if n.startswith(("las", "laz"))} | {
-    "e57_cloudcompare_pump_segment_rgb_intensity.e57", "e57_pdal_two_scans_rgb_intensity.e57",
-    "e57_pumpA_tls_rgb_intensity_rowcol.e57", "e57_scaledint_intensity.e57",
-    "ply_ascii_stanford_bunny_confidence_intensity.ply"}
-NO_COLOUR = {"e57_bunny_double.e57", "e57_bunny_scaledint19.e57", "e57_bunny_scaledint32.e57",
-             "e57_pye57_normals_ext.e57", "e57_pye57_pose_translation_only.e57", "e57_scaledint_intensity.e57",
-             "e57_tiny_with_images2d.e57", "las13_pf1_vegetation_mms.las",
-             "ply_ascii_stanford_bunny_confidence_intensity.ply", "ply_ascii_trailing_spaces.ply",
-             "ply_bin_cloudcompare_xyz.ply"}
+    "e57_cloudcompare_pump_segment_rgb_intensity.e57",
+    "e57_pdal_two_scans_rgb_intensity.e57",
+    "e57_pumpA_tls_rgb_intensity_rowcol.e57",
+    "e57_scaledint_intensity.e57",
+    "ply_ascii_stanford_bunny_confidence_intensity.ply",
+}
+NO_COLOUR = {
+    "e57_bunny_double.e57",
+    "e57_bunny_scaledint19.e57",
+    "e57_bunny_scaledint32.e57",
+    "e57_pye57_normals_ext.e57",
+    "e57_pye57_pose_translation_only.e57",
+    "e57_scaledint_intensity.e57",
+    "e57_tiny_with_images2d.e57",
+    "las13_pf1_vegetation_mms.las",
+    "ply_ascii_stanford_bunny_confidence_intensity.ply",
+    "ply_ascii_trailing_spaces.ply",
+    "ply_bin_cloudcompare_xyz.ply",
+}
 
 
 def listed_sha256() -> dict[str, str]:
@@ -74,7 +106,7 @@ def test_every_file_ingests_with_its_listed_count(name, tmp_path_factory):
     assert np.isfinite(table.xyz).all()
     assert (table.intensity is not None) == (name in HAS_INTENSITY)
     if table.intensity is not None:
-        assert 0.0 <= table.intensity.min() and table.intensity.max() <= 1.0
+        assert table.intensity.min() >= 0.0 and table.intensity.max() <= 1.0
     if name in NO_COLOUR:
         assert (table.rgb == 128).all()
     else:
@@ -99,14 +131,17 @@ def test_two_scans_are_concatenated(tmp_path_factory):
     assert ingested("e57_pdal_two_scans_rgb_intensity.e57", tmp_path_factory).metadata["e57_scans"] == "2"
 
 
-@pytest.mark.parametrize("name, maxima", [
-    ("e57_las2e57_rgb16.e57", (254, 254, 254)),  # 65280 of 65535
-    ("las12_pf3_rgb16_offsets_lastools.las", (198, 208, 205)),  # 50944, 53504, 52736
-    ("las14_pf7_rgb16_nontrivial_scale.las", (253, 243, 239)),  # 65024, 62464, 61440
-    ("laz14_pf8_rgbnir_extrabytes.laz", (254, 254, 252)),  # 65280, 65280, 64768
-    ("las12_pf3_rgb_simple.las", (249, 239, 249)),  # 8-bit values in 16-bit fields, kept
-    ("laz14_pf7_copc_rgb.laz", (249, 239, 249)),
-])
+@pytest.mark.parametrize(
+    "name, maxima",
+    [
+        ("e57_las2e57_rgb16.e57", (254, 254, 254)),  # 65280 of 65535
+        ("las12_pf3_rgb16_offsets_lastools.las", (198, 208, 205)),  # 50944, 53504, 52736
+        ("las14_pf7_rgb16_nontrivial_scale.las", (253, 243, 239)),  # 65024, 62464, 61440
+        ("laz14_pf8_rgbnir_extrabytes.laz", (254, 254, 252)),  # 65280, 65280, 64768
+        ("las12_pf3_rgb_simple.las", (249, 239, 249)),  # 8-bit values in 16-bit fields, kept
+        ("laz14_pf7_copc_rgb.laz", (249, 239, 249)),
+    ],
+)
 def test_colour_depth(name, maxima, tmp_path_factory):
     assert tuple(ingested(name, tmp_path_factory).rgb.max(axis=0)) == maxima
 
@@ -115,7 +150,9 @@ def sorted_rows(xyz: np.ndarray) -> np.ndarray:
     return xyz[np.lexsort(xyz.T[::-1])]
 
 
-@pytest.mark.parametrize("other", ["laz12_pf3_rgb_simple.laz", "laz14_pf7_copc_rgb.laz", "las14_pf3_extrabytes.las"])
+@pytest.mark.parametrize(
+    "other", ["laz12_pf3_rgb_simple.laz", "laz14_pf7_copc_rgb.laz", "las14_pf3_extrabytes.las"]
+)
 def test_same_points_in_other_containers(other, tmp_path_factory):
     reference = ingested("las12_pf3_rgb_simple.las", tmp_path_factory)
     table = ingested(other, tmp_path_factory)

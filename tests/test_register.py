@@ -9,9 +9,16 @@ import pandas as pd
 import pytest
 
 from fruitpipe.errors import FruitpipeError
-from fruitpipe.geometry.register import (RegistrationSettings, apply_transform, check_quality,
-                                         estimate_transform, read_transform, rotation_angle_deg,
-                                         static_mask, transform_error)
+from fruitpipe.geometry.register import (
+    RegistrationSettings,
+    apply_transform,
+    check_quality,
+    estimate_transform,
+    read_transform,
+    rotation_angle_deg,
+    static_mask,
+    transform_error,
+)
 from fruitpipe.io.points import PointTable
 
 TOLERANCE_M = 0.002
@@ -72,8 +79,13 @@ def row_scene(week: int, points: int = 24000, length: float = 1.2) -> PointTable
             add(centre + (r * np.cos(a))[:, None] * u + (r * np.sin(a))[:, None] * v)
     growth = 1.0 + 0.2 * week
     for fruit in range(1, 9):
-        centre = np.array([layout.uniform(0.05, length - 0.05), layout.choice([-0.16, 0.16]),
-                           layout.uniform(0.7, 0.85) - 0.01 * week])
+        centre = np.array(
+            [
+                layout.uniform(0.05, length - 0.05),
+                layout.choice([-0.16, 0.16]),
+                layout.uniform(0.7, 0.85) - 0.01 * week,
+            ]
+        )
         radius = layout.uniform(0.012, 0.022) * growth
         direction = rng.normal(size=(400, 3))
         add(centre + radius * direction / np.linalg.norm(direction, axis=1, keepdims=True), fruit)
@@ -87,7 +99,9 @@ def as_scanned(table: PointTable, scanner_to_row: np.ndarray) -> PointTable:
     """The table as a scanner whose frame maps onto the row by ``scanner_to_row`` writes it."""
     row_to_scanner = np.linalg.inv(scanner_to_row)
     xyz = table.xyz @ row_to_scanner[:3, :3].T + row_to_scanner[:3, 3]
-    return PointTable(np.ascontiguousarray(xyz), table.rgb, table.intensity, table.instance, dict(table.metadata))
+    return PointTable(
+        np.ascontiguousarray(xyz), table.rgb, table.intensity, table.instance, dict(table.metadata)
+    )
 
 
 @pytest.fixture(scope="module")
@@ -102,7 +116,9 @@ MATRIX = rigid([0, 0, 1], 90.0, [1.0, 2.0, 3.0])
 
 def test_read_transform_text_npy_json(tmp_path):
     text = tmp_path / "week2.txt"
-    text.write_text("# scanner -> row\n" + "\n".join(" ".join(f"{v:.17g}" for v in row) for row in MATRIX) + "\n")
+    text.write_text(
+        "# scanner -> row\n" + "\n".join(" ".join(f"{v:.17g}" for v in row) for row in MATRIX) + "\n"
+    )
     npy = tmp_path / "week2.npy"
     np.save(npy, MATRIX)
     plain_json = tmp_path / "plain.json"
@@ -113,17 +129,20 @@ def test_read_transform_text_npy_json(tmp_path):
         np.testing.assert_allclose(read_transform(path), MATRIX, atol=1e-15)
 
 
-@pytest.mark.parametrize("name, content, problem", [
-    ("short.txt", "1 0 0\n0 1 0\n0 0 1\n", "must be 4x4, got shape (3, 3)"),
-    ("words.txt", "one two three four\n", "not a readable 4x4 transform"),
-    ("scaled.txt", "2 0 0 0\n0 2 0 0\n0 0 2 0\n0 0 0 1\n", "not rigid"),
-    ("mirror.txt", "-1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n", "not rigid"),
-    ("projective.txt", "1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 1 1\n", "last row must be 0 0 0 1"),
-    ("nan.txt", "nan 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n", "non-finite"),
-    ("broken.json", "{not json", "not a readable 4x4 transform"),
-    ("nomatrix.json", '{"fitness": 1}', 'needs a 4x4 list or a "matrix" key'),
-    ("ragged.json", "[[1, 0], [0, 1, 0]]", "not a readable 4x4 transform"),
-])
+@pytest.mark.parametrize(
+    "name, content, problem",
+    [
+        ("short.txt", "1 0 0\n0 1 0\n0 0 1\n", "must be 4x4, got shape (3, 3)"),
+        ("words.txt", "one two three four\n", "not a readable 4x4 transform"),
+        ("scaled.txt", "2 0 0 0\n0 2 0 0\n0 0 2 0\n0 0 0 1\n", "not rigid"),
+        ("mirror.txt", "-1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n", "not rigid"),
+        ("projective.txt", "1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 1 1\n", "last row must be 0 0 0 1"),
+        ("nan.txt", "nan 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n", "non-finite"),
+        ("broken.json", "{not json", "not a readable 4x4 transform"),
+        ("nomatrix.json", '{"fitness": 1}', 'needs a 4x4 list or a "matrix" key'),
+        ("ragged.json", "[[1, 0], [0, 1, 0]]", "not a readable 4x4 transform"),
+    ],
+)
 def test_bad_transform_files_are_one_line_errors(tmp_path, name, content, problem):
     path = tmp_path / name
     path.write_text(content)
@@ -147,6 +166,7 @@ def test_bad_npy_and_missing_file(tmp_path):
 
 
 # ---------------------------------------------------------------- applying and measuring
+
 
 def test_apply_transform_by_hand_and_records_total():
     table = PointTable(np.array([[1.0, 0.0, 0.0], [0.0, 2.0, 5.0]]), np.zeros((2, 3), np.uint8))
@@ -177,7 +197,9 @@ def test_rotation_angle_and_transform_error_by_hand():
 
 
 def test_static_mask_keeps_points_away_from_fruit():
-    xyz = np.array([[0.0, 0, 0], [0.001, 0, 0], [0.03, 0, 0], [0.05, 0, 0], [1.0, 0, 0], [1.05, 0, 0], [2.0, 0, 0]])
+    xyz = np.array(
+        [[0.0, 0, 0], [0.001, 0, 0], [0.03, 0, 0], [0.05, 0, 0], [1.0, 0, 0], [1.05, 0, 0], [2.0, 0, 0]]
+    )
     instance = np.array([1, 1, 0, 0, 0, 0, 0], np.uint32)
     table = PointTable(xyz, np.zeros((7, 3), np.uint8), None, instance)
     expected = [False, False, False, True, True, True, True]  # within 4 cm of a fruit point: not static
@@ -189,6 +211,7 @@ def test_static_mask_keeps_points_away_from_fruit():
 
 
 # ---------------------------------------------------------------- estimation
+
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_recovers_random_motions_up_to_half_a_metre_and_20_degrees(reference, seed):
@@ -209,7 +232,9 @@ def test_largest_motion_needs_and_gets_the_coarse_alignment(reference):
     assert displacement < TOLERANCE_M and degrees < TOLERANCE_DEG
     # Without it, ICP alone cannot bridge the gap, and the quality check says so.
     stuck = estimate_transform(source, reference, RegistrationSettings(coarse="never"))
-    with pytest.raises(FruitpipeError, match=r"^session week2: registration onto week0 is poor: fitness 0\.\d{3} < 0\.800"):
+    with pytest.raises(
+        FruitpipeError, match=r"^session week2: registration onto week0 is poor: fitness 0\.\d{3} < 0\.800"
+    ):
         check_quality(stuck, RegistrationSettings(), "week2", "week0")
 
 

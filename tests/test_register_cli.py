@@ -6,11 +6,11 @@ import json
 
 import numpy as np
 import pytest
+from test_register import as_scanned, random_motion, rigid, row_scene
 
 from fruitpipe.cli import main
 from fruitpipe.geometry.register import transform_error
 from fruitpipe.io.points import read_points, write_points
-from test_register import as_scanned, random_motion, rigid, row_scene
 
 
 @pytest.fixture(scope="module")
@@ -24,8 +24,17 @@ def season(tmp_path_factory):
 
 
 def register(root, *args: str) -> int:
-    return main(["register", str(root / "week1.parquet"), "--out-points", str(root / "out" / "week1.parquet"),
-                 "--out-json", str(root / "out" / "week1.json"), *args])
+    return main(
+        [
+            "register",
+            str(root / "week1.parquet"),
+            "--out-points",
+            str(root / "out" / "week1.parquet"),
+            "--out-json",
+            str(root / "out" / "week1.json"),
+            *args,
+        ]
+    )
 
 
 def test_icp_writes_aligned_points_and_report(season):
@@ -71,9 +80,24 @@ def test_matrix_file_none_and_reference_session(season, tmp_path):
 def test_poor_registration_fails_with_figures_and_writes_nothing(season, tmp_path, capsys):
     root, _ = season
     out = tmp_path / "out"
-    code = main(["register", str(root / "week1.parquet"), "--transform", "icp", "--reference",
-                 str(root / "week0.parquet"), "--session", "w1", "--coarse", "never",
-                 "--out-points", str(out / "w1.parquet"), "--out-json", str(out / "w1.json")])
+    code = main(
+        [
+            "register",
+            str(root / "week1.parquet"),
+            "--transform",
+            "icp",
+            "--reference",
+            str(root / "week0.parquet"),
+            "--session",
+            "w1",
+            "--coarse",
+            "never",
+            "--out-points",
+            str(out / "w1.parquet"),
+            "--out-json",
+            str(out / "w1.json"),
+        ]
+    )
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]  # the log lines come first
     assert err.startswith("fruitpipe register: error: session w1: registration onto week0 is poor: fitness ")
@@ -85,8 +109,18 @@ def test_bad_transform_file_is_a_one_line_error(season, tmp_path, capsys):
     bad = tmp_path / "bad.txt"
     bad.write_text("1 2 3\n")
     out = tmp_path / "out"
-    code = main(["register", str(root / "week1.parquet"), "--transform", str(bad),
-                 "--out-points", str(out / "p.parquet"), "--out-json", str(out / "r.json")])
+    code = main(
+        [
+            "register",
+            str(root / "week1.parquet"),
+            "--transform",
+            str(bad),
+            "--out-points",
+            str(out / "p.parquet"),
+            "--out-json",
+            str(out / "r.json"),
+        ]
+    )
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]  # the log lines come first
     assert err == f"fruitpipe register: error: {bad}: transform must be 4x4, got shape (1, 3)"
@@ -100,5 +134,8 @@ def test_given_translation_only_matrix_moves_points_exactly(season, tmp_path):
     np.save(path, shift)
     assert register(root, "--transform", str(path)) == 0
     scanned = read_points(root / "week1.parquet")
-    np.testing.assert_allclose(read_points(root / "out" / "week1.parquet").xyz - scanned.xyz,
-                               np.broadcast_to([0.25, -1.0, 2.0], scanned.xyz.shape), atol=1e-12)
+    np.testing.assert_allclose(
+        read_points(root / "out" / "week1.parquet").xyz - scanned.xyz,
+        np.broadcast_to([0.25, -1.0, 2.0], scanned.xyz.shape),
+        atol=1e-12,
+    )

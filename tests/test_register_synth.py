@@ -8,8 +8,15 @@ import numpy as np
 import pytest
 
 from fruitpipe.baselines.nearest import match_nearest
-from fruitpipe.geometry.register import (RegistrationSettings, apply_transform, check_quality, estimate_transform,
-                                         read_transform, rotation_angle_deg, transform_error)
+from fruitpipe.geometry.register import (
+    RegistrationSettings,
+    apply_transform,
+    check_quality,
+    estimate_transform,
+    read_transform,
+    rotation_angle_deg,
+    transform_error,
+)
 from fruitpipe.io.fruits import fruits_from_points
 from fruitpipe.metrics.reid import chosen_previous, reid_counts
 from fruitpipe.synth.params import make_params
@@ -42,7 +49,9 @@ def test_every_session_lands_on_the_first_within_2_mm_and_a_tenth_of_a_degree(se
         # The truth maps both files onto the row; registering onto the first session's file
         # frame must therefore recover (first -> row)^-1 (session -> row).
         truth = np.linalg.inv(reference.to_row) @ session.to_row
-        assert np.linalg.norm(truth[:3, 3]) > 0.05 or rotation_angle_deg(truth[:3, :3]) > 2.0  # really misaligned
+        assert (
+            np.linalg.norm(truth[:3, 3]) > 0.05 or rotation_angle_deg(truth[:3, :3]) > 2.0
+        )  # really misaligned
         result = estimate_transform(session.points(), reference_points, settings)
         check_quality(result, settings, session.name, reference.name)
         displacement, degrees = transform_error(result.matrix, truth, reference_points.xyz)
@@ -71,9 +80,13 @@ def nearest_neighbour_counts(tables) -> list[dict[str, int]]:
 def test_reid_on_the_registered_season_equals_the_aligned_season(exact_season):
     settings = RegistrationSettings()
     scanned = [session.points() for session in exact_season.sessions]
-    aligned = [apply_transform(points, session.to_row) for points, session in zip(scanned, exact_season.sessions)]
-    registered = [scanned[0]] + [apply_transform(points, estimate_transform(points, scanned[0], settings).matrix)
-                                 for points in scanned[1:]]
+    aligned = [
+        apply_transform(points, session.to_row) for points, session in zip(scanned, exact_season.sessions)
+    ]
+    registered = [scanned[0]] + [
+        apply_transform(points, estimate_transform(points, scanned[0], settings).matrix)
+        for points in scanned[1:]
+    ]
     expected = nearest_neighbour_counts(aligned)
     assert nearest_neighbour_counts(registered) == expected
     # ...and the check has teeth: without registration almost nothing is matched right.

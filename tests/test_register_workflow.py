@@ -13,11 +13,13 @@ from pathlib import Path
 from conftest import run_snakemake, write_config
 
 JOB = re.compile(r"^(?:local)?rule (\w+):$")
-SHEET = ("session\tdate\tscan\tlabels\trole\ttransform\n"
-         "w1\t2026-03-02\ta.e57\ta.labels.parquet\ttrain\t\n"
-         "w2\t2026-03-09\tb.ply\tembedded\tval\tm.txt\n"
-         "w3\t2026-03-16\tc.las\tembedded\ttest\ticp\n"
-         "w4\t2026-03-23\td.laz\tembedded\ttest\t\n")
+SHEET = (
+    "session\tdate\tscan\tlabels\trole\ttransform\n"
+    "w1\t2026-03-02\ta.e57\ta.labels.parquet\ttrain\t\n"
+    "w2\t2026-03-09\tb.ply\tembedded\tval\tm.txt\n"
+    "w3\t2026-03-16\tc.las\tembedded\ttest\ticp\n"
+    "w4\t2026-03-23\td.laz\tembedded\ttest\t\n"
+)
 
 
 def workdir(tmp_path: Path, **registration: object) -> Path:
@@ -49,10 +51,13 @@ def register_jobs(workdir: Path, *targets: str) -> dict[str, dict[str, str]]:
 
 
 def test_first_session_reference_needs_only_the_first_session(tmp_path):
-    jobs = register_jobs(workdir(tmp_path, reference="first", transform="icp", voxel_size=0.01),
-                         "results/points/w4.parquet")
+    jobs = register_jobs(
+        workdir(tmp_path, reference="first", transform="icp", voxel_size=0.01), "results/points/w4.parquet"
+    )
     assert sorted(jobs) == ["w1", "w4"]  # w2 and w3 are not needed to register w4
-    assert "--transform icp --reference results/points/w1.parquet --reference-session w1" in jobs["w4"]["shell"]
+    assert (
+        "--transform icp --reference results/points/w1.parquet --reference-session w1" in jobs["w4"]["shell"]
+    )
     assert "results/points/w1.parquet" in jobs["w4"]["input"].split(", ")
     assert "results/ingested/w4.parquet" in jobs["w4"]["input"].split(", ")
     assert "--transform icp" in jobs["w1"]["shell"] and "--reference" not in jobs["w1"]["shell"]
@@ -60,15 +65,18 @@ def test_first_session_reference_needs_only_the_first_session(tmp_path):
 
 
 def test_matrix_file_and_default_none(tmp_path):
-    jobs = register_jobs(workdir(tmp_path, transform="none"), "results/points/w2.parquet",
-                         "results/registration/w4.json")
+    jobs = register_jobs(
+        workdir(tmp_path, transform="none"), "results/points/w2.parquet", "results/registration/w4.json"
+    )
     assert sorted(jobs) == ["w2", "w4"]
     assert "--transform m.txt" in jobs["w2"]["shell"] and "m.txt" in jobs["w2"]["input"].split(", ")
     assert "--transform none" in jobs["w4"]["shell"] and "--reference" not in jobs["w4"]["shell"]
 
 
 def test_previous_session_reference_chains_through_estimated_sessions_only(tmp_path):
-    jobs = register_jobs(workdir(tmp_path, reference="previous", transform="icp"), "results/points/w4.parquet")
+    jobs = register_jobs(
+        workdir(tmp_path, reference="previous", transform="icp"), "results/points/w4.parquet"
+    )
     # w4 onto w3, w3 onto w2; w2 has a fixed matrix, so w1 is not needed.
     assert sorted(jobs) == ["w2", "w3", "w4"]
     assert "--reference results/points/w3.parquet --reference-session w3" in jobs["w4"]["shell"]

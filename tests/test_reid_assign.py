@@ -9,17 +9,25 @@ from fruitpipe.assign import NO_MATCH, greedy_assign, greedy_pairs, hungarian_as
 
 
 def test_greedy_assign_by_hand():
-    scores = np.array([[0.1, 0.8, 0.1],    # query 0: candidate 0 (0.8)
-                       [0.2, 0.7, 0.1],    # query 1: candidate 0 taken; no-match 0.2 beats candidate 1
-                       [0.05, 0.05, 0.9]])  # query 2: candidate 1
+    scores = np.array(
+        [
+            [0.1, 0.8, 0.1],  # query 0: candidate 0 (0.8)
+            [0.2, 0.7, 0.1],  # query 1: candidate 0 taken; no-match 0.2 beats candidate 1
+            [0.05, 0.05, 0.9],
+        ]
+    )  # query 2: candidate 1
     choice, score = greedy_assign(scores)
     np.testing.assert_array_equal(choice, [0, NO_MATCH, 1])
     np.testing.assert_allclose(score, [0.8, 0.2, 0.9])
 
 
 def test_no_match_does_not_use_up_a_candidate():
-    scores = np.array([[0.9, 0.1],   # query 0 prefers no match
-                       [0.2, 0.8]])  # query 1 still gets candidate 0
+    scores = np.array(
+        [
+            [0.9, 0.1],  # query 0 prefers no match
+            [0.2, 0.8],
+        ]
+    )  # query 1 still gets candidate 0
     choice, _ = greedy_assign(scores)
     np.testing.assert_array_equal(choice, [NO_MATCH, 0])
 
@@ -54,14 +62,14 @@ def test_greedy_pairs_leaves_queries_without_pairs_unmatched():
 def _hungarian_oracle(cost, allowed):
     """Most allowed pairs first, then least cost, over all injective maps (tiny sizes only)."""
     a, b = cost.shape
-    best_key, best = None, None
+    best_key = None
     for targets in itertools.product(range(-1, b), repeat=a):
         used = [t for t in targets if t >= 0]
         if len(used) != len(set(used)) or any(t >= 0 and not allowed[q, t] for q, t in enumerate(targets)):
             continue
         key = (-len(used), sum(cost[q, t] for q, t in enumerate(targets) if t >= 0))
         if best_key is None or key < best_key:
-            best_key, best = key, targets
+            best_key = key
     return best_key
 
 

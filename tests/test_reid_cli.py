@@ -37,15 +37,23 @@ def session(path, fruit):
 
 @pytest.fixture
 def scenes(tmp_path):
-    w1 = session(tmp_path / "w1.parquet", [(1, [0, 0, 0]), (2, [0.1, 0, 0]), (3, [0.2, 0, 0])])
+    session(tmp_path / "w1.parquet", [(1, [0, 0, 0]), (2, [0.1, 0, 0]), (3, [0.2, 0, 0])])
     w2 = session(tmp_path / "w2.parquet", [(1, [0.005, 0, 0]), (2, [0.104, 0, 0]), (4, [0.125, 0, 0])])
     # predictions for w2: GT1 exactly; GT2 and GT4 merged into one; a false fruit on background points.
     pred = np.zeros(len(w2), np.uint32)
     pred[w2.instance == 1] = 7
     pred[(w2.instance == 2) | (w2.instance == 4)] = 8
     pred[:20] = 9
-    pq.write_table(pa.table({"semantic": (pred > 0).astype(np.uint8), "instance": pred,
-                             "confidence": np.ones(len(pred), np.float32)}), tmp_path / "w2.inst.parquet")
+    pq.write_table(
+        pa.table(
+            {
+                "semantic": (pred > 0).astype(np.uint8),
+                "instance": pred,
+                "confidence": np.ones(len(pred), np.float32),
+            }
+        ),
+        tmp_path / "w2.inst.parquet",
+    )
     from fruitpipe.io.fruits import fruits_from_points, write_fruits
 
     write_fruits(tmp_path / "w2.pred.parquet", fruits_from_points(w2.xyz, w2.rgb, pred))
@@ -61,49 +69,159 @@ def test_end_to_end(scenes):
     run_ok("fruits", d / "w1.parquet", "--out", d / "f1.parquet")
     run_ok("fruits", d / "w2.parquet", "--out", d / "f2.parquet")
     assert read_fruits(d / "f1.parquet")["fruit_id"].tolist() == [1, 2, 3]
-    run_ok("match", "tune-nn", "--previous", d / "f1.parquet", "--current", d / "f2.parquet",
-           "--storage", d / "optuna.sqlite", "--trials", "12", "--out", d / "nn.json")
+    run_ok(
+        "match",
+        "tune-nn",
+        "--previous",
+        d / "f1.parquet",
+        "--current",
+        d / "f2.parquet",
+        "--storage",
+        d / "optuna.sqlite",
+        "--trials",
+        "12",
+        "--out",
+        d / "nn.json",
+    )
     assert json.loads((d / "nn.json").read_text())["threshold"] > 0
-    run_ok("match", "--method", "nn", "--previous", d / "f1.parquet", "--current", d / "f2.parquet",
-           "--threshold", "0.012", "--out", d / "m_nn.parquet")
+    run_ok(
+        "match",
+        "--method",
+        "nn",
+        "--previous",
+        d / "f1.parquet",
+        "--current",
+        d / "f2.parquet",
+        "--threshold",
+        "0.012",
+        "--out",
+        d / "m_nn.parquet",
+    )
     m = read_matches(d / "m_nn.parquet")
     assert m["fruit_id"].tolist() == [1, 2, 4] and m["previous_fruit_id"].tolist()[:2] == [1, 2]
     assert pd.isna(m["previous_fruit_id"].iloc[2])
-    run_ok("evaluate-reid", "--method", "nn", "--instances", "ground_truth", "--session", "w2", "--level", "GT",
-           "--previous-fruits", d / "f1.parquet", "--current-fruits", d / "f2.parquet",
-           "--matches", d / "m_nn.parquet", "--out", d / "gt.csv")
+    run_ok(
+        "evaluate-reid",
+        "--method",
+        "nn",
+        "--instances",
+        "ground_truth",
+        "--session",
+        "w2",
+        "--level",
+        "GT",
+        "--previous-fruits",
+        d / "f1.parquet",
+        "--current-fruits",
+        d / "f2.parquet",
+        "--matches",
+        d / "m_nn.parquet",
+        "--out",
+        d / "gt.csv",
+    )
     gt = pd.read_csv(d / "gt.csv")
     assert list(gt.columns) == ROW_COLUMNS
     assert gt.loc[0, ["CM", "MM", "FM", "TN", "FN"]].tolist() == [2, 0, 0, 1, 0]
     assert gt.loc[0, "mF1"] == pytest.approx(100.0)
 
-    run_ok("match", "--method", "riccardi", "--previous", d / "f1.parquet", "--current", d / "w2.pred.parquet",
-           "--out", d / "m_ric.parquet")
+    run_ok(
+        "match",
+        "--method",
+        "riccardi",
+        "--previous",
+        d / "f1.parquet",
+        "--current",
+        d / "w2.pred.parquet",
+        "--out",
+        d / "m_ric.parquet",
+    )
     outputs = []
     for mode in ("points", "sphere"):
         out = d / f"p_{mode}.csv"
-        run_ok("evaluate-reid", "--method", "riccardi", "--instances", "seg", "--session", "w2", "--level", "0.10",
-               "--previous-fruits", d / "f1.parquet", "--current-fruits", d / "f2.parquet",
-               "--matches", d / "m_ric.parquet", "--predicted-fruits", d / "w2.pred.parquet",
-               "--points", d / "w2.parquet", "--predicted-instances", d / "w2.inst.parquet",
-               "--iou-mode", mode, "--out", out)
+        run_ok(
+            "evaluate-reid",
+            "--method",
+            "riccardi",
+            "--instances",
+            "seg",
+            "--session",
+            "w2",
+            "--level",
+            "0.10",
+            "--previous-fruits",
+            d / "f1.parquet",
+            "--current-fruits",
+            d / "f2.parquet",
+            "--matches",
+            d / "m_ric.parquet",
+            "--predicted-fruits",
+            d / "w2.pred.parquet",
+            "--points",
+            d / "w2.parquet",
+            "--predicted-instances",
+            d / "w2.inst.parquet",
+            "--iou-mode",
+            mode,
+            "--out",
+            out,
+        )
         outputs.append(out)
     rows = pd.read_csv(outputs[0])
     # the merged prediction stands for GT2, GT4 is missed (no predecessor) and the false fruit is a negative.
     assert rows["iou_mode"].tolist() == ["points", "points"]
     ref, strict = rows.iloc[0], rows.iloc[1]
-    assert ref[["CM", "MM", "FM", "TN", "FN"]].sum() == 3 and strict[["CM", "MM", "FM", "TN", "FN"]].sum() == 3
+    assert (
+        ref[["CM", "MM", "FM", "TN", "FN"]].sum() == 3 and strict[["CM", "MM", "FM", "TN", "FN"]].sum() == 3
+    )
 
     # nearest neighbour on the predictions: p7 -> 1 (CM), p8 -> 2 (CM, it stands for GT2), p9 unmatched (TN).
-    run_ok("match", "--method", "nn", "--previous", d / "f1.parquet", "--current", d / "w2.pred.parquet",
-           "--threshold", "0.02", "--out", d / "m_nn_pred.parquet")
-    run_ok("evaluate-reid", "--method", "nn", "--instances", "seg", "--session", "w2", "--level", "0.30",
-           "--previous-fruits", d / "f1.parquet", "--current-fruits", d / "f2.parquet",
-           "--matches", d / "m_nn_pred.parquet", "--predicted-fruits", d / "w2.pred.parquet",
-           "--points", d / "w2.parquet", "--predicted-instances", d / "w2.inst.parquet", "--out", d / "nn_pred.csv")
+    run_ok(
+        "match",
+        "--method",
+        "nn",
+        "--previous",
+        d / "f1.parquet",
+        "--current",
+        d / "w2.pred.parquet",
+        "--threshold",
+        "0.02",
+        "--out",
+        d / "m_nn_pred.parquet",
+    )
+    run_ok(
+        "evaluate-reid",
+        "--method",
+        "nn",
+        "--instances",
+        "seg",
+        "--session",
+        "w2",
+        "--level",
+        "0.30",
+        "--previous-fruits",
+        d / "f1.parquet",
+        "--current-fruits",
+        d / "f2.parquet",
+        "--matches",
+        d / "m_nn_pred.parquet",
+        "--predicted-fruits",
+        d / "w2.pred.parquet",
+        "--points",
+        d / "w2.parquet",
+        "--predicted-instances",
+        d / "w2.inst.parquet",
+        "--out",
+        d / "nn_pred.csv",
+    )
     nn_rows = pd.read_csv(d / "nn_pred.csv")
     assert nn_rows.loc[0, ["CM", "MM", "FM", "TN", "FN"]].tolist() == [2, 0, 0, 1, 0]
-    assert nn_rows.loc[1, ["CM", "MM", "FM", "TN", "FN"]].tolist() == [2, 0, 0, 1, 0]  # GT4 had no predecessor
+    assert nn_rows.loc[1, ["CM", "MM", "FM", "TN", "FN"]].tolist() == [
+        2,
+        0,
+        0,
+        1,
+        0,
+    ]  # GT4 had no predecessor
 
     run_ok("aggregate-reid", d / "gt.csv", outputs[0], "--out", d / "all.csv")
     table = pd.read_csv(d / "all.csv", dtype={"level": str})
@@ -117,7 +235,9 @@ def one_error_line(capsys, argv, *expected):
     assert main([str(a) for a in argv]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     errors = [line for line in lines if ": error: " in line]
-    assert len(errors) == 1 and errors[0] == lines[-1] and errors[0].startswith(f"fruitpipe {argv[0]}: error: ")
+    assert (
+        len(errors) == 1 and errors[0] == lines[-1] and errors[0].startswith(f"fruitpipe {argv[0]}: error: ")
+    )
     err = errors[0]
     for text in expected:
         assert str(text) in err
@@ -132,33 +252,157 @@ def test_bad_inputs(scenes, capsys, tmp_path):
     assert not (d / "x.parquet").exists()
     run_ok("fruits", d / "w1.parquet", "--out", d / "f1.parquet")
     run_ok("fruits", d / "w2.parquet", "--out", d / "f2.parquet")
-    one_error_line(capsys, ["match", "--method", "nn", "--previous", d / "f1.parquet", "--current",
-                            d / "f2.parquet", "--out", d / "m.parquet"], "--threshold-file")
+    one_error_line(
+        capsys,
+        [
+            "match",
+            "--method",
+            "nn",
+            "--previous",
+            d / "f1.parquet",
+            "--current",
+            d / "f2.parquet",
+            "--out",
+            d / "m.parquet",
+        ],
+        "--threshold-file",
+    )
     bad_json = tmp_path / "t.json"
     bad_json.write_text("{}")
-    one_error_line(capsys, ["match", "--method", "nn", "--previous", d / "f1.parquet", "--current",
-                            d / "f2.parquet", "--threshold-file", bad_json, "--out", d / "m.parquet"], bad_json)
-    one_error_line(capsys, ["match", "--method", "riccardi", "--previous", d / "nope.parquet", "--current",
-                            d / "f2.parquet", "--out", d / "m.parquet"], "nope.parquet", "no such file")
-    one_error_line(capsys, ["match", "--method", "riccardi", "--gate", "0", "--previous", d / "f1.parquet",
-                            "--current", d / "f2.parquet", "--out", d / "m.parquet"], "gate")
+    one_error_line(
+        capsys,
+        [
+            "match",
+            "--method",
+            "nn",
+            "--previous",
+            d / "f1.parquet",
+            "--current",
+            d / "f2.parquet",
+            "--threshold-file",
+            bad_json,
+            "--out",
+            d / "m.parquet",
+        ],
+        bad_json,
+    )
+    one_error_line(
+        capsys,
+        [
+            "match",
+            "--method",
+            "riccardi",
+            "--previous",
+            d / "nope.parquet",
+            "--current",
+            d / "f2.parquet",
+            "--out",
+            d / "m.parquet",
+        ],
+        "nope.parquet",
+        "no such file",
+    )
+    one_error_line(
+        capsys,
+        [
+            "match",
+            "--method",
+            "riccardi",
+            "--gate",
+            "0",
+            "--previous",
+            d / "f1.parquet",
+            "--current",
+            d / "f2.parquet",
+            "--out",
+            d / "m.parquet",
+        ],
+        "gate",
+    )
     assert not (d / "m.parquet").exists()
-    run_ok("match", "--method", "nn", "--threshold", "0.02", "--previous", d / "f1.parquet", "--current",
-           d / "f2.parquet", "--out", d / "m.parquet")
-    common = ["evaluate-reid", "--method", "nn", "--instances", "seg", "--session", "w2",
-              "--previous-fruits", d / "f1.parquet", "--current-fruits", d / "f2.parquet"]
-    one_error_line(capsys, common + ["--level", "0.5x", "--matches", d / "m.parquet", "--out", d / "e.csv"], "--level")
+    run_ok(
+        "match",
+        "--method",
+        "nn",
+        "--threshold",
+        "0.02",
+        "--previous",
+        d / "f1.parquet",
+        "--current",
+        d / "f2.parquet",
+        "--out",
+        d / "m.parquet",
+    )
+    common = [
+        "evaluate-reid",
+        "--method",
+        "nn",
+        "--instances",
+        "seg",
+        "--session",
+        "w2",
+        "--previous-fruits",
+        d / "f1.parquet",
+        "--current-fruits",
+        d / "f2.parquet",
+    ]
+    one_error_line(
+        capsys, common + ["--level", "0.5x", "--matches", d / "m.parquet", "--out", d / "e.csv"], "--level"
+    )
     # matches computed on GT fruit do not cover the predicted fruit
-    one_error_line(capsys, common + ["--level", "0.1", "--matches", d / "m.parquet", "--predicted-fruits",
-                                     d / "w2.pred.parquet", "--iou-mode", "sphere", "--out", d / "e.csv"],
-                   d / "m.parquet", "do not cover")
+    one_error_line(
+        capsys,
+        common
+        + [
+            "--level",
+            "0.1",
+            "--matches",
+            d / "m.parquet",
+            "--predicted-fruits",
+            d / "w2.pred.parquet",
+            "--iou-mode",
+            "sphere",
+            "--out",
+            d / "e.csv",
+        ],
+        d / "m.parquet",
+        "do not cover",
+    )
     short = tmp_path / "short.parquet"
     write_instances(short, np.zeros(5, np.uint32), np.zeros(5, np.float32))
-    run_ok("match", "--method", "nn", "--threshold", "0.02", "--previous", d / "f1.parquet", "--current",
-           d / "w2.pred.parquet", "--out", d / "mp.parquet")
-    one_error_line(capsys, common + ["--level", "0.1", "--matches", d / "mp.parquet", "--predicted-fruits",
-                                     d / "w2.pred.parquet", "--points", d / "w2.parquet",
-                                     "--predicted-instances", short, "--out", d / "e.csv"], short, "rows")
+    run_ok(
+        "match",
+        "--method",
+        "nn",
+        "--threshold",
+        "0.02",
+        "--previous",
+        d / "f1.parquet",
+        "--current",
+        d / "w2.pred.parquet",
+        "--out",
+        d / "mp.parquet",
+    )
+    one_error_line(
+        capsys,
+        common
+        + [
+            "--level",
+            "0.1",
+            "--matches",
+            d / "mp.parquet",
+            "--predicted-fruits",
+            d / "w2.pred.parquet",
+            "--points",
+            d / "w2.parquet",
+            "--predicted-instances",
+            short,
+            "--out",
+            d / "e.csv",
+        ],
+        short,
+        "rows",
+    )
     assert not (d / "e.csv").exists()
     junk = tmp_path / "junk.csv"
     junk.write_text("a,b\n1,2\n")
@@ -173,14 +417,52 @@ def test_empty_sessions_through_the_cli(tmp_path):
     run_ok("fruits", d / "w1.parquet", "--out", d / "f1.parquet")
     run_ok("fruits", d / "w2.parquet", "--out", d / "f2.parquet")
     assert len(read_fruits(d / "f2.parquet")) == 0
-    run_ok("match", "tune-nn", "--previous", d / "f2.parquet", "--current", d / "f1.parquet",
-           "--storage", d / "s.sqlite", "--trials", "3", "--out", d / "nn.json")
+    run_ok(
+        "match",
+        "tune-nn",
+        "--previous",
+        d / "f2.parquet",
+        "--current",
+        d / "f1.parquet",
+        "--storage",
+        d / "s.sqlite",
+        "--trials",
+        "3",
+        "--out",
+        d / "nn.json",
+    )
     for method, extra in (("nn", ["--threshold-file", d / "nn.json"]), ("riccardi", [])):
-        run_ok("match", "--method", method, "--previous", d / "f1.parquet", "--current", d / "f2.parquet",
-               *extra, "--out", d / f"{method}.parquet")
+        run_ok(
+            "match",
+            "--method",
+            method,
+            "--previous",
+            d / "f1.parquet",
+            "--current",
+            d / "f2.parquet",
+            *extra,
+            "--out",
+            d / f"{method}.parquet",
+        )
         assert len(read_matches(d / f"{method}.parquet")) == 0
-        run_ok("evaluate-reid", "--method", method, "--instances", "ground_truth", "--session", "w2",
-               "--level", "GT", "--previous-fruits", d / "f1.parquet", "--current-fruits", d / "f2.parquet",
-               "--matches", d / f"{method}.parquet", "--out", d / f"{method}.csv")
+        run_ok(
+            "evaluate-reid",
+            "--method",
+            method,
+            "--instances",
+            "ground_truth",
+            "--session",
+            "w2",
+            "--level",
+            "GT",
+            "--previous-fruits",
+            d / "f1.parquet",
+            "--current-fruits",
+            d / "f2.parquet",
+            "--matches",
+            d / f"{method}.parquet",
+            "--out",
+            d / f"{method}.csv",
+        )
         rows = pd.read_csv(d / f"{method}.csv")
         assert len(rows) == 2 and (rows[["CM", "MM", "FM", "TN", "FN", "mF1"]].to_numpy() == 0).all()

@@ -11,17 +11,26 @@ import torch
 from fruitpipe.assign import NO_MATCH, greedy_assign
 from fruitpipe.reid.losses import matching_loss
 from fruitpipe.reid.matcher import AttentionMatcher, match_probabilities
-from fruitpipe.reid.settings import MatcherConfig
 from fruitpipe.reid.posenc import encoding_width, positional_encoding
+from fruitpipe.reid.settings import MatcherConfig
 
-SMALL = dict(descriptor_dim=8, model_dim=32, ff_dim=32, heads=4, dropout=0.0, pe_frequencies=2,
-             fruit_summary=False, summary_prior=False)
+SMALL = dict(
+    descriptor_dim=8,
+    model_dim=32,
+    ff_dim=32,
+    heads=4,
+    dropout=0.0,
+    pe_frequencies=2,
+    fruit_summary=False,
+    summary_prior=False,
+)
 
 
 def test_greedy_on_hand_made_matrix_with_distance_mask():
-    logits = torch.tensor([[0.1, 2.0, 1.9, -1.0], [0.0, 2.5, 0.3, 0.2],
-                           [3.0, 0.1, 0.2, 0.0], [0.5, 0.4, 0.3, 0.45]])
-    distances = torch.tensor([[.01, .02, .20], [.01, .30, .04], [.02, .02, .02], [.20, .20, .20]])
+    logits = torch.tensor(
+        [[0.1, 2.0, 1.9, -1.0], [0.0, 2.5, 0.3, 0.2], [3.0, 0.1, 0.2, 0.0], [0.5, 0.4, 0.3, 0.45]]
+    )
+    distances = torch.tensor([[0.01, 0.02, 0.20], [0.01, 0.30, 0.04], [0.02, 0.02, 0.02], [0.20, 0.20, 0.20]])
     probs = match_probabilities(logits, distances, radius=0.05)
     # Masked entries are zero, the rest keep their un-renormalised softmax value.
     assert probs[0, 3] == 0 and probs[1, 2] == 0 and torch.all(probs[3, 1:] == 0)
@@ -75,8 +84,17 @@ def _scene(seed: int = 1):
     """Two queries 1 m apart, each with three candidates nearby and one far away."""
     g = torch.Generator().manual_seed(seed)
     q_xyz = torch.tensor([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
-    c_xyz = torch.tensor([[0.01, 0.0, 0.0], [0.0, 0.02, 0.0], [0.0, 0.0, -0.03],
-                          [1.01, 0.0, 0.0], [1.0, 0.01, 0.01], [0.99, 0.0, 0.02], [0.5, 0.0, 0.0]])
+    c_xyz = torch.tensor(
+        [
+            [0.01, 0.0, 0.0],
+            [0.0, 0.02, 0.0],
+            [0.0, 0.0, -0.03],
+            [1.01, 0.0, 0.0],
+            [1.0, 0.01, 0.01],
+            [0.99, 0.0, 0.02],
+            [0.5, 0.0, 0.0],
+        ]
+    )
     return torch.randn(2, 8, generator=g), q_xyz, torch.randn(7, 8, generator=g), c_xyz
 
 
@@ -133,23 +151,29 @@ def test_spatial_prior_starts_from_the_gaussian_of_the_training_motion():
     from fruitpipe.reid.train import motion_variance
 
     prev = SessionFruits(np.array([1, 2, 3]), np.zeros((3, 3)), [None] * 3)
-    cur = SessionFruits(np.array([2, 1, 9]), np.array([[0.03, 0.0, 0.0], [0.0, 0.0, 0.04], [0.5, 0.0, 0.0]]),
-                        [None] * 3)
+    cur = SessionFruits(
+        np.array([2, 1, 9]), np.array([[0.03, 0.0, 0.0], [0.0, 0.0, 0.04], [0.5, 0.0, 0.0]]), [None] * 3
+    )
     # Fruit 1 and 2 moved 0.04 and 0.03 m; fruit 9 is new. Per-axis variance = mean(d^2) / 3.
     variance = motion_variance([Pair(prev, cur)], radius=0.1)
-    assert variance == pytest.approx((0.03 ** 2 + 0.04 ** 2) / 2 / 3)
-    assert motion_variance([Pair(prev, cur)], radius=0.035) == pytest.approx(0.03 ** 2 / 3)
+    assert variance == pytest.approx((0.03**2 + 0.04**2) / 2 / 3)
+    assert motion_variance([Pair(prev, cur)], radius=0.035) == pytest.approx(0.03**2 / 3)
     model = AttentionMatcher(MatcherConfig(spatial_prior=True, match_radius=0.1, **SMALL))
     model.init_prior(variance)
-    assert model.prior_beta() == pytest.approx(0.1 ** 2 / (2 * variance), rel=1e-5)
+    assert model.prior_beta() == pytest.approx(0.1**2 / (2 * variance), rel=1e-5)
     # The prior shifts each candidate's logit by exactly -beta * (d / h)^2, "no match" not at all.
     model.eval()
-    args = (torch.zeros(1, 8), torch.zeros(1, 3), torch.randn(2, 8), torch.tensor([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0]]))
+    args = (
+        torch.zeros(1, 8),
+        torch.zeros(1, 3),
+        torch.randn(2, 8),
+        torch.tensor([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0]]),
+    )
     with_prior = model(*args)
     with torch.no_grad():
         model.prior_weight.fill_(-40.0)
     without = model(*args)
-    beta = 0.1 ** 2 / (2 * variance)
+    beta = 0.1**2 / (2 * variance)
     assert (without - with_prior)[0].tolist() == pytest.approx([0.0, 0.0, beta * 0.25], rel=1e-4)
 
 
@@ -160,8 +184,15 @@ def test_batch_matching_against_an_empty_previous_session_makes_every_fruit_new(
 
     model = ReidModel(SupportConfig(), MatcherConfig())
     z = model.matcher.config.descriptor_dim
-    choice, probability = match(model, np.zeros((3, z)), np.zeros((3, 3)), np.zeros((0, z)), np.zeros((0, 3)),
-                                np.ones((3, 5)), np.ones((0, 5)))
+    choice, probability = match(
+        model,
+        np.zeros((3, z)),
+        np.zeros((3, 3)),
+        np.zeros((0, z)),
+        np.zeros((0, 3)),
+        np.ones((3, 5)),
+        np.ones((0, 5)),
+    )
     assert choice.tolist() == [NO_MATCH] * 3 and probability.tolist() == [1.0] * 3
 
 
@@ -199,24 +230,37 @@ def test_summary_prior_starts_from_the_robust_spread_of_true_changes():
     torch.manual_seed(0)
     model = AttentionMatcher(MatcherConfig(**{**SMALL, "fruit_summary": True, "summary_prior": True})).eval()
     # Five true changes; the fourth fruit's size was misread (5.0), which must not widen the prior.
-    changes = torch.tensor([[0.1, 0.0, 0.2, -0.1], [0.3, 0.2, 0.4, -0.1], [0.2, 0.1, 0.3, 0.1],
-                            [5.0, 0.1, 0.2, -0.1], [0.2, 0.3, 0.5, 0.0]])
+    changes = torch.tensor(
+        [
+            [0.1, 0.0, 0.2, -0.1],
+            [0.3, 0.2, 0.4, -0.1],
+            [0.2, 0.1, 0.3, 0.1],
+            [5.0, 0.1, 0.2, -0.1],
+            [0.2, 0.3, 0.5, 0.0],
+        ]
+    )
     model.init_summary_prior(changes)
     # Column 0: median 0.2, deviations 0.1 0.1 0 4.8 0 -> MAD 0.1, s = 0.14826. Column 3 has
     # MAD 0 and gets the floor s = 0.001.
     assert model.summary_centre.tolist() == pytest.approx([0.2, 0.1, 0.3, -0.1])
     scale = (1.4826 * torch.tensor([0.1, 0.1, 0.1, 0.0])).clamp_min(1e-3)
-    assert model.summary_weights() == pytest.approx((1 / (2 * scale ** 2)).tolist(), rel=1e-4)
+    assert model.summary_weights() == pytest.approx((1 / (2 * scale**2)).tolist(), rel=1e-4)
     assert model.summary_cap.tolist() == pytest.approx(((3 * scale) ** 2).tolist(), rel=1e-5)
     # Each candidate's logit drops by exactly sum_k w_k min((delta_k - mu_k)^2, cap_k).
     q_sum = torch.tensor([[0.012, 40.0, 180.0, 60.0, 40.0]])
     c_sum = torch.tensor([[0.010, 35.0, 150.0, 70.0, 40.0], [0.015, 60.0, 60.0, 160.0, 40.0]])
-    args = (torch.randn(1, 8), torch.zeros(1, 3), torch.randn(2, 8), torch.tensor([[0.01, 0, 0], [0, 0.01, 0]]),
-            q_sum, c_sum)
+    args = (
+        torch.randn(1, 8),
+        torch.zeros(1, 3),
+        torch.randn(2, 8),
+        torch.tensor([[0.01, 0, 0], [0, 0.01, 0]]),
+        q_sum,
+        c_sum,
+    )
     with_prior = model(*args)
     with torch.no_grad():
         model.summary_weight.fill_(-60.0)
     without = model(*args)
     delta = summary_features(q_sum) - summary_features(c_sum) - model.summary_centre
-    expected = torch.minimum(delta ** 2, (3 * scale) ** 2) / (2 * scale ** 2)
+    expected = torch.minimum(delta**2, (3 * scale) ** 2) / (2 * scale**2)
     assert (without - with_prior)[0].tolist() == pytest.approx([0.0, *expected.sum(-1).tolist()], rel=1e-4)

@@ -11,17 +11,26 @@ from fruitpipe.cli import main
 from fruitpipe.io.fruits import fruits_from_points, write_fruits
 from fruitpipe.io.matches import read_matches
 from fruitpipe.io.points import PointTable, write_points
-from fruitpipe.reid.data import (MotionModel, Pair, SessionFruits, augment_pair, sample_window, self_pair,
-                                 split_along_row)
+from fruitpipe.reid.data import (
+    MotionModel,
+    Pair,
+    SessionFruits,
+    augment_pair,
+    sample_window,
+    self_pair,
+    split_along_row,
+)
 from fruitpipe.reid.descriptors import read_descriptors
+from fruitpipe.reid.model import ReidModel
 from fruitpipe.reid.settings import Augmentation, MatcherConfig, SupportConfig, TrainConfig
 from fruitpipe.reid.summary import fruit_summary
 from fruitpipe.reid.support import extract_supports
-from fruitpipe.reid.model import ReidModel
 from fruitpipe.reid.train import calibrate_no_match, train_model, validation_counts, validation_mf1
 
 SUPPORT = SupportConfig(radius=0.04, voxel_size=0.003, max_points=192)
-MATCHER = MatcherConfig(model_dim=64, ff_dim=64, heads=4, dropout=0.0, spatial_prior=False, summary_prior=False)
+MATCHER = MatcherConfig(
+    model_dim=64, ff_dim=64, heads=4, dropout=0.0, spatial_prior=False, summary_prior=False
+)
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -44,8 +53,13 @@ def tiny_season(seed: int = 0, length: float = 1.2):
     """Two sessions of a row of coloured spheres, 40 per metre: fruit sway, some picked, some new."""
     rng = np.random.default_rng(seed)
     n = int(round(40 * length))
-    centres = np.column_stack([np.linspace(0, length, n) + rng.normal(0, 0.004, n),
-                               rng.normal(0, 0.015, n), rng.normal(0, 0.015, n)])
+    centres = np.column_stack(
+        [
+            np.linspace(0, length, n) + rng.normal(0, 0.004, n),
+            rng.normal(0, 0.015, n),
+            rng.normal(0, 0.015, n),
+        ]
+    )
     radii = rng.uniform(0.008, 0.016, n)
     colours = rng.uniform(30, 230, (n, 3))
     ids = np.arange(1, n + 1)
@@ -54,11 +68,16 @@ def tiny_season(seed: int = 0, length: float = 1.2):
         if week == 1:
             keep = rng.random(n) > 0.15
             new = 6
-            centres = np.concatenate([centres[keep] + rng.normal(0, 0.008, (keep.sum(), 3)),
-                                      np.column_stack([rng.uniform(0, length, new), rng.normal(0, 0.015, (new, 2))])])
+            centres = np.concatenate(
+                [
+                    centres[keep] + rng.normal(0, 0.008, (keep.sum(), 3)),
+                    np.column_stack([rng.uniform(0, length, new), rng.normal(0, 0.015, (new, 2))]),
+                ]
+            )
             radii = np.concatenate([radii[keep] * 1.1, rng.uniform(0.008, 0.016, new)])
-            colours = np.concatenate([colours[keep] + rng.normal(0, 8, (keep.sum(), 3)),
-                                      rng.uniform(30, 230, (new, 3))])
+            colours = np.concatenate(
+                [colours[keep] + rng.normal(0, 8, (keep.sum(), 3)), rng.uniform(30, 230, (new, 3))]
+            )
             ids = np.concatenate([ids[keep], np.arange(100, 100 + new)])
         xyz, rgb, inst = [], [], []
         for c, r, col, i in zip(centres, radii, colours, ids):
@@ -74,9 +93,12 @@ def tiny_season(seed: int = 0, length: float = 1.2):
 def _session_fruits(points: PointTable) -> SessionFruits:
     fruits = fruits_from_points(points.xyz, points.rgb, points.instance)
     centres = fruits[["x", "y", "z"]].to_numpy()
-    return SessionFruits(fruits["fruit_id"].to_numpy(np.int64), centres,
-                         extract_supports(points.xyz, points.rgb, centres, SUPPORT.radius, SUPPORT.max_points, 0),
-                         fruit_summary(fruits))
+    return SessionFruits(
+        fruits["fruit_id"].to_numpy(np.int64),
+        centres,
+        extract_supports(points.xyz, points.rgb, centres, SUPPORT.radius, SUPPORT.max_points, 0),
+        fruit_summary(fruits),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -119,12 +141,14 @@ def test_self_pair_moves_grows_and_splits_points_as_observed(pair):
     motion = MotionModel.observed([pair], 0.05)
     assert motion is not None and (np.linalg.norm(motion.moves, axis=1) <= 0.05).all()
     # tiny_season moves fruit by N(0, 8 mm) per axis and grows them by 10 %.
-    assert np.sqrt(np.mean(motion.moves ** 2)) == pytest.approx(0.008, rel=0.3)
+    assert np.sqrt(np.mean(motion.moves**2)) == pytest.approx(0.008, rel=0.3)
     target = pair.target
     spread = lambda sup: np.median(np.linalg.norm(sup.offsets, axis=1))  # noqa: E731
-    expected = [spread(pair.current.supports[i]) / spread(pair.previous.supports[target[i] - 1])
-                for i in np.flatnonzero(target > 0)
-                if np.linalg.norm(pair.current.centres[i] - pair.previous.centres[target[i] - 1]) <= 0.05]
+    expected = [
+        spread(pair.current.supports[i]) / spread(pair.previous.supports[target[i] - 1])
+        for i in np.flatnonzero(target > 0)
+        if np.linalg.norm(pair.current.centres[i] - pair.previous.centres[target[i] - 1]) <= 0.05
+    ]
     assert np.allclose(np.sort(motion.growth), np.sort(expected))
     fruits = pair.previous
     # The observed summary changes: tiny_season's fruit are 10 % larger, same point count.
@@ -133,7 +157,9 @@ def test_self_pair_moves_grows_and_splits_points_as_observed(pair):
     assert np.all(motion.summary_ratio[:, 1] == 1.0)
     # Redrawn whole: 25 % larger, half the points, redder.
     ratio = np.array([1.25, 0.5, 1.2, 0.9, 1.0])
-    fixed = MotionModel(motion.moves, np.full(len(motion.moves), 1.25), np.tile(ratio, (len(motion.moves), 1)))
+    fixed = MotionModel(
+        motion.moves, np.full(len(motion.moves), 1.25), np.tile(ratio, (len(motion.moves), 1))
+    )
     made = self_pair(fruits, fixed, np.random.default_rng(5))
     assert np.array_equal(made.previous.summary, fruits.summary)
     assert np.allclose(made.current.summary, np.clip(fruits.summary * ratio, 0, 255))
@@ -189,25 +215,92 @@ def test_cli_train_describe_match(tmp_path):
     paths = {}
     for name, points in (("prev", previous), ("cur", current)):
         write_points(tmp_path / f"{name}.points.parquet", points)
-        write_fruits(tmp_path / f"{name}.fruits.parquet", fruits_from_points(points.xyz, points.rgb, points.instance))
+        write_fruits(
+            tmp_path / f"{name}.fruits.parquet", fruits_from_points(points.xyz, points.rgb, points.instance)
+        )
         paths[name] = (str(tmp_path / f"{name}.points.parquet"), str(tmp_path / f"{name}.fruits.parquet"))
     model = str(tmp_path / "matcher.pt")
-    small = ["--support-radius", "0.04", "--support-voxel-size", "0.003", "--support-max-points", "128",
-             "--matcher-model-dim", "32", "--matcher-ff-dim", "32", "--matcher-heads", "4",
-             "--train-steps", "3", "--train-eval-every", "3", "--train-window-fruit", "16"]
-    assert main(["reid", "train", "--previous-points", paths["prev"][0], "--previous-fruits", paths["prev"][1],
-                 "--current-points", paths["cur"][0], "--current-fruits", paths["cur"][1],
-                 "--out", model, "--summary", str(tmp_path / "summary.json"), *small]) == 0
+    small = [
+        "--support-radius",
+        "0.04",
+        "--support-voxel-size",
+        "0.003",
+        "--support-max-points",
+        "128",
+        "--matcher-model-dim",
+        "32",
+        "--matcher-ff-dim",
+        "32",
+        "--matcher-heads",
+        "4",
+        "--train-steps",
+        "3",
+        "--train-eval-every",
+        "3",
+        "--train-window-fruit",
+        "16",
+    ]
+    assert (
+        main(
+            [
+                "reid",
+                "train",
+                "--previous-points",
+                paths["prev"][0],
+                "--previous-fruits",
+                paths["prev"][1],
+                "--current-points",
+                paths["cur"][0],
+                "--current-fruits",
+                paths["cur"][1],
+                "--out",
+                model,
+                "--summary",
+                str(tmp_path / "summary.json"),
+                *small,
+            ]
+        )
+        == 0
+    )
     for name in ("prev", "cur"):
-        assert main(["describe", "--points", paths[name][0], "--fruits", paths[name][1], "--model", model,
-                     "--out", str(tmp_path / f"{name}.desc.parquet")]) == 0
+        assert (
+            main(
+                [
+                    "describe",
+                    "--points",
+                    paths[name][0],
+                    "--fruits",
+                    paths[name][1],
+                    "--model",
+                    model,
+                    "--out",
+                    str(tmp_path / f"{name}.desc.parquet"),
+                ]
+            )
+            == 0
+        )
     desc = read_descriptors(tmp_path / "cur.desc.parquet")
     fruits = pd.read_parquet(paths["cur"][1])
     assert desc.descriptors.shape == (len(fruits), 64) and np.isfinite(desc.descriptors).all()
     assert np.array_equal(desc.fruit_id, fruits["fruit_id"].to_numpy())
     out = tmp_path / "matches.parquet"
-    assert main(["reid", "match", "--model", model, "--previous", str(tmp_path / "prev.desc.parquet"),
-                 "--current", str(tmp_path / "cur.desc.parquet"), "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "reid",
+                "match",
+                "--model",
+                model,
+                "--previous",
+                str(tmp_path / "prev.desc.parquet"),
+                "--current",
+                str(tmp_path / "cur.desc.parquet"),
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     matches = read_matches(out)
     assert sorted(matches["fruit_id"]) == sorted(fruits["fruit_id"])
     chosen = matches["previous_fruit_id"].dropna()
@@ -218,8 +311,19 @@ def test_cli_train_describe_match(tmp_path):
 def test_cli_errors_name_the_file(tmp_path, capsys):
     bogus = tmp_path / "matcher.pt"
     bogus.write_text("not a model")
-    code = main(["describe", "--points", str(tmp_path / "p.parquet"), "--fruits", str(tmp_path / "f.parquet"),
-                 "--model", str(bogus), "--out", str(tmp_path / "d.parquet")])
+    code = main(
+        [
+            "describe",
+            "--points",
+            str(tmp_path / "p.parquet"),
+            "--fruits",
+            str(tmp_path / "f.parquet"),
+            "--model",
+            str(bogus),
+            "--out",
+            str(tmp_path / "d.parquet"),
+        ]
+    )
     err = capsys.readouterr().err.strip()
     assert code == 2 and err.count("\n") == 0 and str(bogus) in err and "not a readable matcher model" in err
     assert not (tmp_path / "d.parquet").exists()
@@ -229,9 +333,12 @@ def test_descriptor_table_round_trip_and_bad_file(tmp_path):
     from fruitpipe.errors import FruitpipeError
     from fruitpipe.reid.descriptors import DescriptorTable, write_descriptors
 
-    table = DescriptorTable(np.array([3, 7], np.uint32), np.array([[0.0, 1.0, 2.0], [3.0, 4.0, 5.0]]),
-                            np.array([[0.01, 40, 200, 50, 30], [0.02, 90, 60, 150, 40]], np.float32),
-                            np.arange(8, dtype=np.float32).reshape(2, 4))
+    table = DescriptorTable(
+        np.array([3, 7], np.uint32),
+        np.array([[0.0, 1.0, 2.0], [3.0, 4.0, 5.0]]),
+        np.array([[0.01, 40, 200, 50, 30], [0.02, 90, 60, 150, 40]], np.float32),
+        np.arange(8, dtype=np.float32).reshape(2, 4),
+    )
     write_descriptors(tmp_path / "d.parquet", table)
     back = read_descriptors(tmp_path / "d.parquet")
     assert np.array_equal(back.fruit_id, table.fruit_id) and np.array_equal(back.centres, table.centres)

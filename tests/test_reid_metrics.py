@@ -5,10 +5,23 @@ import pandas as pd
 import pytest
 
 from fruitpipe.io.matches import matches_frame
-from fruitpipe.metrics.association import (associate, ball_intersection_volume, point_iou, sphere_iou,
-                                           sphere_iou_pairs, tie_predictions)
-from fruitpipe.metrics.reid import (ROW_COLUMNS, chosen_previous, evaluate_ground_truth, evaluate_predicted,
-                                    pair_labels, reid_counts, reid_scores)
+from fruitpipe.metrics.association import (
+    associate,
+    ball_intersection_volume,
+    point_iou,
+    sphere_iou,
+    sphere_iou_pairs,
+    tie_predictions,
+)
+from fruitpipe.metrics.reid import (
+    ROW_COLUMNS,
+    chosen_previous,
+    evaluate_ground_truth,
+    evaluate_predicted,
+    pair_labels,
+    reid_counts,
+    reid_scores,
+)
 
 KEYS = {"method": "nn", "instances": "seg", "level": "0.10", "session": "w2", "iou_mode": "points"}
 
@@ -26,8 +39,9 @@ def test_zero_denominators_score_zero():
     assert reid_scores(reid_counts([], [])) == {"F1p": 0.0, "F1n": 0.0, "mF1": 0.0}
 
 
-@pytest.mark.parametrize("distance, expected", [(0.01, 0.331504), (0.03, 0.013575), (0.004, 0.421875),
-                                                (0.035, 0.0)])
+@pytest.mark.parametrize(
+    "distance, expected", [(0.01, 0.331504), (0.03, 0.013575), (0.004, 0.421875), (0.035, 0.0)]
+)
 def test_sphere_iou_check_values(distance, expected):
     iou = sphere_iou([[0, 0, 0]], [0.02], [[distance, 0, 0]], [0.015])
     assert iou[0, 0] == pytest.approx(expected, abs=1e-6)
@@ -78,8 +92,7 @@ def test_point_iou_against_set_oracle():
 
 def test_one_prediction_over_two_ground_truth_fruit():
     # prediction 0 covers most of GT fruit 0 and part of GT fruit 1; prediction 1 is a sliver of GT 1.
-    iou = np.array([[0.7, 0.0],
-                    [0.25, 0.08]])
+    iou = np.array([[0.7, 0.0], [0.25, 0.08]])
     np.testing.assert_array_equal(associate(iou, 0.05), [0, 1])
     np.testing.assert_array_equal(associate(iou, 0.10), [0, -1])  # GT 1 is missed at 0.10
     g, p = np.nonzero(iou)
@@ -97,12 +110,16 @@ def _matches(pairs):
 
 def test_predicted_scene_reference_and_strict():
     previous = np.array([1, 2, 3])
-    gt_ids = np.array([1, 2, 3, 4])          # 3 was there before; 4 is new
+    gt_ids = np.array([1, 2, 3, 4])  # 3 was there before; 4 is new
     pred_ids = np.array([10, 11, 12])
-    iou = np.array([[0.9, 0.0, 0.0],          # p10 = GT1
-                    [0.0, 0.6, 0.0],          # p11 = GT2 (also grazes GT4)
-                    [0.0, 0.0, 0.0],          # GT3 missed by segmentation
-                    [0.0, 0.2, 0.0]])         # GT4 missed too (p11 already taken)
+    iou = np.array(
+        [
+            [0.9, 0.0, 0.0],  # p10 = GT1
+            [0.0, 0.6, 0.0],  # p11 = GT2 (also grazes GT4)
+            [0.0, 0.0, 0.0],  # GT3 missed by segmentation
+            [0.0, 0.2, 0.0],
+        ]
+    )  # GT4 missed too (p11 already taken)
     matches = _matches([(10, 1), (11, 3), (12, None)])  # p11 wrongly linked to 3, p12 (false fruit) new
     g, p = np.nonzero(iou)
     rows = evaluate_predicted(KEYS, previous, gt_ids, pred_ids, (g, p, iou[g, p]), 0.10, matches)
@@ -121,13 +138,16 @@ def test_empty_sessions_give_zero_rows():
     assert len(rows) == 2
     assert (rows[["CM", "MM", "FM", "TN", "FN", "F1p", "F1n", "mF1"]].to_numpy() == 0).all()
     no_pairs = (np.zeros(0, int), np.zeros(0, int), np.zeros(0))
-    rows = evaluate_predicted(KEYS, np.array([1]), np.zeros(0, int), np.zeros(0, int), no_pairs, 0.1, _matches([]))
+    rows = evaluate_predicted(
+        KEYS, np.array([1]), np.zeros(0, int), np.zeros(0, int), no_pairs, 0.1, _matches([])
+    )
     assert (rows["mF1"] == 0).all()
 
 
 def test_no_common_fruit():
-    rows = evaluate_ground_truth({**KEYS, "level": "GT"}, np.array([1, 2]), np.array([3, 4]),
-                                 _matches([(3, None), (4, 1)]))
+    rows = evaluate_ground_truth(
+        {**KEYS, "level": "GT"}, np.array([1, 2]), np.array([3, 4]), _matches([(3, None), (4, 1)])
+    )
     ref = rows.iloc[0]
     assert ref[["CM", "MM", "FM", "TN", "FN"]].tolist() == [0, 0, 1, 1, 0]
     assert ref["F1p"] == 0 and ref["F1n"] == pytest.approx(100 * 2 / 3)

@@ -11,8 +11,8 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
-
 from conftest import planned_jobs, run_snakemake, write_config
+
 from fruitpipe.io.fruits import fruits_from_points, write_fruits
 from fruitpipe.io.points import PointTable, write_points
 
@@ -27,8 +27,16 @@ def make_season(workdir):
     for week, (session, date, role) in enumerate(SESSIONS):
         (workdir / "scans").mkdir(exist_ok=True)
         (workdir / "scans" / f"{session}.ply").write_bytes(b"")
-        rows.append({"session": session, "date": date, "scan": f"scans/{session}.ply", "labels": "embedded",
-                     "role": role, "transform": ""})
+        rows.append(
+            {
+                "session": session,
+                "date": date,
+                "scan": f"scans/{session}.ply",
+                "labels": "embedded",
+                "role": role,
+                "transform": "",
+            }
+        )
         keep = ids != 8 - week  # one fruit picked each week
         centres, ids = centres[keep] + rng.normal(scale=0.003, size=(keep.sum(), 3)), ids[keep]
         xyz = [rng.uniform(-0.1, 1.0, size=(200, 3)) + [0, 0.3, 0]]
@@ -43,21 +51,36 @@ def make_season(workdir):
         if session == "week3":  # a 'segmenter' that misses fruit 2 and renumbers the rest
             pred = np.where(inst == 2, 0, inst).astype(np.uint32) * 10
             (workdir / "results/instances/fake").mkdir(parents=True)
-            pq.write_table(pa.table({"semantic": (pred > 0).astype(np.uint8), "instance": pred,
-                                     "confidence": np.ones(len(pred), np.float32)}),
-                           workdir / "results/instances/fake/week3.parquet")
-            write_fruits(workdir / "results/fruits/fake/week3.parquet", fruits_from_points(xyz, table.rgb, pred))
+            pq.write_table(
+                pa.table(
+                    {
+                        "semantic": (pred > 0).astype(np.uint8),
+                        "instance": pred,
+                        "confidence": np.ones(len(pred), np.float32),
+                    }
+                ),
+                workdir / "results/instances/fake/week3.parquet",
+            )
+            write_fruits(
+                workdir / "results/fruits/fake/week3.parquet", fruits_from_points(xyz, table.rgb, pred)
+            )
     pd.DataFrame(rows).to_csv(workdir / "sessions.tsv", sep="\t", index=False)
 
 
 def test_predicted_instances_plug_in_and_levels_are_cached(tmp_path):
     make_season(tmp_path)
-    reid_eval = {"methods": ["nn"], "instances": ["ground_truth", "fake"], "levels": [0.1],
-                 "iou_mode": "points"}
+    reid_eval = {
+        "methods": ["nn"],
+        "instances": ["ground_truth", "fake"],
+        "levels": [0.1],
+        "iou_mode": "points",
+    }
     write_config(tmp_path, tmp_path / "sessions.tsv", reid_eval=reid_eval)
     run_snakemake(tmp_path, "results/reid_metrics.csv")
     table = pd.read_csv(tmp_path / "results/reid_metrics.csv", dtype={"level": str})
-    pair = table[(table["session"] == "week3") & (table["protocol"] == "reference")].set_index(["instances", "level"])
+    pair = table[(table["session"] == "week3") & (table["protocol"] == "reference")].set_index(
+        ["instances", "level"]
+    )
     assert sorted(pair.index) == [("fake", "0.10"), ("fake", "avg"), ("ground_truth", "GT")]
     # week3 keeps 5 of week2's 6 fruit: on ground truth all are found, nothing new appears.
     assert pair.loc[("ground_truth", "GT"), ["CM", "MM", "FM", "TN", "FN"]].tolist() == [5, 0, 0, 0, 0]

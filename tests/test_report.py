@@ -15,17 +15,26 @@ import subprocess
 from pathlib import Path
 
 import pytest
-
 from conftest import run_snakemake, write_config
 
-FIGURES = ["results/report/reid_radar.png", "results/report/reid_levels.png",
-           "results/report/growth_tracks.png", "results/report/fruit_counts.png",
-           "results/report/matches/nn/ground_truth/week3.png", "results/report/matches/riccardi/ground_truth/week4.png"]
-TABLES = ["results/report/tables/reid_metrics.html", "results/report/tables/weekly.html",
-          "results/report/tables/tracking.html"]
-SECTIONS = {"reid_eval": {"methods": ["nn", "riccardi"], "instances": ["ground_truth"]},
-            "growth": {"method": "nn", "instances": "ground_truth"},
-            "report": {"section_length": 0}}
+FIGURES = [
+    "results/report/reid_radar.png",
+    "results/report/reid_levels.png",
+    "results/report/growth_tracks.png",
+    "results/report/fruit_counts.png",
+    "results/report/matches/nn/ground_truth/week3.png",
+    "results/report/matches/riccardi/ground_truth/week4.png",
+]
+TABLES = [
+    "results/report/tables/reid_metrics.html",
+    "results/report/tables/weekly.html",
+    "results/report/tables/tracking.html",
+]
+SECTIONS = {
+    "reid_eval": {"methods": ["nn", "riccardi"], "instances": ["ground_truth"]},
+    "growth": {"method": "nn", "instances": "ground_truth"},
+    "report": {"section_length": 0},
+}
 
 # Shows every image entry through the report's own viewer (the app's setView, as a click
 # on the entry does), waits for the browser to decode it, and writes what it measured into
@@ -112,14 +121,29 @@ def test_report_renders_its_images_in_headless_chromium(report, tmp_path):
     head, body_end, tail = page.rpartition("</body>")  # the last one: scripts inside quote the tag too
     checked.write_text(head + CHECK_SCRIPT + body_end + tail, encoding="utf-8")
     proc = subprocess.run(
-        [browser, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-         "--disable-component-update", "--disable-sync", "--no-first-run", f"--user-data-dir={tmp_path / 'profile'}",
-         "--virtual-time-budget=60000", "--dump-dom", checked.as_uri()],
-        capture_output=True, text=True, timeout=180)
+        [
+            browser,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--no-first-run",
+            f"--user-data-dir={tmp_path / 'profile'}",
+            "--virtual-time-budget=60000",
+            "--dump-dom",
+            checked.as_uri(),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
     match = re.search(r'<pre id="fruitpipe-check">(.*?)</pre>', proc.stdout, re.S)
     assert match, f"the page did not finish its check:\n{proc.stderr[-3000:]}"
-    measured = json.loads(match.group(1).replace("&quot;", '"').replace("&amp;", "&")
-                          .replace("&lt;", "<").replace("&gt;", ">"))
+    measured = json.loads(
+        match.group(1).replace("&quot;", '"').replace("&amp;", "&").replace("&lt;", "<").replace("&gt;", ">")
+    )
     assert sorted(measured["images"]) == sorted(FIGURES)
     for path, size in measured["images"].items():
         assert size is not None and size[0] > 200 and size[1] > 100, (path, size)

@@ -23,22 +23,28 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import BIN_DIR, REPO, read_sheet, run_snakemake, workflow_products, write_config
 from plyfile import PlyData, PlyElement
 
-from conftest import BIN_DIR, REPO, read_sheet, run_snakemake, workflow_products, write_config
 from fruitpipe.io.fruits import read_fruits
 from fruitpipe.io.read import read_scan
 
 # The furthest end products that run end to end; the settings keep them test-sized (enough
 # Optuna trials that a kill lands inside the tuning).
 TARGETS = ["results/reid_metrics.csv"]
-SETTINGS = {"reid_eval": {"methods": ["nn", "riccardi", "attention"], "instances": ["ground_truth", "minkpanoptic"]},
-            "reid": {"train": {"steps": 4, "eval_every": 2}},
-            "baselines": {"nn": {"trials": 30}}}
+SETTINGS = {
+    "reid_eval": {"methods": ["nn", "riccardi", "attention"], "instances": ["ground_truth", "minkpanoptic"]},
+    "reid": {"train": {"steps": 4, "eval_every": 2}},
+    "baselines": {"nn": {"trials": 30}},
+}
 # Jobs to kill mid-way: (rule, text of a log line that shows the job at work, before its
 # last step). A job's log is results/logs/RULE/....log; each run goes ``--until`` the rule.
-KILL_DURING = [("ingest", " INFO fruitpipe: read "), ("tune_nn", " more"), ("train_matcher", " step 2 loss"),
-               ("segment_infer", " INFO fruitpipe: segmenting ")]
+KILL_DURING = [
+    ("ingest", " INFO fruitpipe: read "),
+    ("tune_nn", " more"),
+    ("train_matcher", " step 2 loss"),
+    ("segment_infer", " INFO fruitpipe: segmenting "),
+]
 METRIC_COUNTS = ["CM", "MM", "FM", "TN", "FN"]
 
 
@@ -87,8 +93,17 @@ def broken_scan_run(tmp_path_factory: pytest.TempPathFactory, tiny_season: Path)
     shutil.copyfile(good_scan, broken)  # the scan re-exported, at the same path
     fix_plan = run_snakemake(workdir, "--dry-run", *TARGETS).stdout
     run_snakemake(workdir, *TARGETS)
-    return {"workdir": workdir, "session": broken_session, "scan": broken.relative_to(workdir), "failed": failed,
-            "log": log, "after_failure": after_failure, "stamps": stamps, "fix_plan": fix_plan, "final": workflow_products(workdir)}
+    return {
+        "workdir": workdir,
+        "session": broken_session,
+        "scan": broken.relative_to(workdir),
+        "failed": failed,
+        "log": log,
+        "after_failure": after_failure,
+        "stamps": stamps,
+        "fix_plan": fix_plan,
+        "final": workflow_products(workdir),
+    }
 
 
 def test_an_unreadable_scan_stops_only_its_own_chain(broken_scan_run, reference):
@@ -107,11 +122,17 @@ def test_an_unreadable_scan_stops_only_its_own_chain(broken_scan_run, reference)
 
 def test_fixing_the_scan_builds_only_its_chain(broken_scan_run, reference):
     run, workdir = broken_scan_run, broken_scan_run["workdir"]
-    planned = [line.strip().removeprefix("wildcards: ") for line in run["fix_plan"].splitlines()
-               if line.strip().startswith("wildcards: ")]
+    planned = [
+        line.strip().removeprefix("wildcards: ")
+        for line in run["fix_plan"].splitlines()
+        if line.strip().startswith("wildcards: ")
+    ]
     assert planned and all(f"session={run['session']}" in wildcards for wildcards in planned)
-    outputs = [line.strip().removeprefix("output: ") for line in run["fix_plan"].splitlines()
-               if line.strip().startswith("output: ")]
+    outputs = [
+        line.strip().removeprefix("output: ")
+        for line in run["fix_plan"].splitlines()
+        if line.strip().startswith("output: ")
+    ]
     assert outputs and not any(out.startswith("results/models/") for out in outputs), "nothing retrains"
     untouched = {name: (workdir / name).stat().st_mtime_ns for name in run["after_failure"]}
     assert untouched == run["stamps"], "the other sessions' products were rebuilt"
@@ -122,7 +143,9 @@ def test_same_config_and_seed_give_identical_tables(broken_scan_run, reference):
     # Two independent runs in separate working directories (one of them interrupted by a failure).
     tables = [name for name in reference if name.endswith((".csv", ".parquet", ".json"))]
     assert any(name.endswith(".csv") for name in tables) and "results/reid_metrics.csv" in tables
-    assert {name: broken_scan_run["final"][name] for name in tables} == {name: reference[name] for name in tables}
+    assert {name: broken_scan_run["final"][name] for name in tables} == {
+        name: reference[name] for name in tables
+    }
 
 
 def snakemake_until(workdir: Path, rule: str, marker: str, timeout: float = 600) -> Path:
@@ -132,18 +155,31 @@ def snakemake_until(workdir: Path, rule: str, marker: str, timeout: float = 600)
     ``--unlock``, since a killed Snakemake leaves its lock behind.
     """
     run_snakemake(workdir, "--unlock")
-    command = [str(BIN_DIR / "snakemake"), "--snakefile", str(REPO / "Snakefile"), "--directory", str(workdir),
-               "--cores", "2", f"--configfile={workdir / 'config.yaml'}", *TARGETS,
-               "--rerun-incomplete", "--until", rule]  # --until takes every word after it
+    command = [
+        str(BIN_DIR / "snakemake"),
+        "--snakefile",
+        str(REPO / "Snakefile"),
+        "--directory",
+        str(workdir),
+        "--cores",
+        "2",
+        f"--configfile={workdir / 'config.yaml'}",
+        *TARGETS,
+        "--rerun-incomplete",
+        "--until",
+        rule,
+    ]  # --until takes every word after it
     env = dict(os.environ, PATH=f"{BIN_DIR}{os.pathsep}{os.environ.get('PATH', '')}")
-    running = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
-                               start_new_session=True)
+    running = subprocess.Popen(
+        command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, start_new_session=True
+    )
     logs, deadline = workdir / "results" / "logs" / rule, time.monotonic() + timeout
     started = time.time() - 1  # logs of earlier runs do not count
     try:
         while time.monotonic() < deadline and running.poll() is None:
-            at_work = [p for p in logs.rglob("*.log")
-                       if p.stat().st_mtime >= started and marker in p.read_text()]
+            at_work = [
+                p for p in logs.rglob("*.log") if p.stat().st_mtime >= started and marker in p.read_text()
+            ]
             if at_work:
                 os.killpg(running.pid, signal.SIGKILL)
                 running.wait()
@@ -171,8 +207,18 @@ def write_fruitless_scan(template: Path, path: Path) -> int:
     """The template scan without its fruit points, as a PLY with an ``instance`` property (all 0)."""
     scan = read_scan(template, "embedded")
     keep = scan.instance == 0
-    vertex = np.empty(int(keep.sum()), dtype=[("x", "f8"), ("y", "f8"), ("z", "f8"), ("red", "u1"),
-                                              ("green", "u1"), ("blue", "u1"), ("instance", "u4")])
+    vertex = np.empty(
+        int(keep.sum()),
+        dtype=[
+            ("x", "f8"),
+            ("y", "f8"),
+            ("z", "f8"),
+            ("red", "u1"),
+            ("green", "u1"),
+            ("blue", "u1"),
+            ("instance", "u4"),
+        ],
+    )
     for axis, name in enumerate("xyz"):
         vertex[name] = scan.xyz[keep, axis]
     for channel, name in enumerate(("red", "green", "blue")):
@@ -192,8 +238,11 @@ def fruitless_run(tmp_path_factory: pytest.TempPathFactory, tiny_season: Path) -
     fruitless = workdir / f"{empty}_no_fruit.ply"
     assert write_fruitless_scan(Path(sheet.scan.iloc[-2]), fruitless) > 1000
     season_sheet(tiny_season, workdir, **{empty: fruitless})
-    scores = [f"results/metrics/reid/{method}/ground_truth/{session}/GT.csv"
-              for method in SETTINGS["reid_eval"]["methods"] for session in (empty, after)]
+    scores = [
+        f"results/metrics/reid/{method}/ground_truth/{session}/GT.csv"
+        for method in SETTINGS["reid_eval"]["methods"]
+        for session in (empty, after)
+    ]
     run_snakemake(workdir, "--keep-going", *scores, check=False)
     return {"workdir": workdir, "empty": empty, "after": after}
 
@@ -211,8 +260,10 @@ def test_a_session_without_fruit_gives_empty_valid_metric_rows(fruitless_run, me
     successor = len(read_fruits(workdir / f"results/fruits/ground_truth/{after}.parquet"))
     matches = pd.read_parquet(workdir / f"results/matches/{method}/ground_truth/{empty}.parquet")
     assert len(matches) == 0 and {"fruit_id", "previous_fruit_id", "probability"} <= set(matches.columns)
-    into, out_of = (pd.read_csv(workdir / f"results/metrics/reid/{method}/ground_truth/{session}/GT.csv")
-                    for session in (empty, after))
+    into, out_of = (
+        pd.read_csv(workdir / f"results/metrics/reid/{method}/ground_truth/{session}/GT.csv")
+        for session in (empty, after)
+    )
     # Into the empty week: nothing to score. Out of it: every fruit is new, and a matcher with
     # no previous fruit can only say so -- all true negatives.
     assert len(into) > 0 and (into[METRIC_COUNTS] == 0).all().all()

@@ -11,8 +11,9 @@ def toy_row(seed=0, n_fruit=10):
     """Brown ground, flat green leaves, and red fruit spheres touching nothing."""
     rng = np.random.default_rng(seed)
     ground = np.column_stack([rng.uniform(0, 0.8, 30000), rng.uniform(-0.1, 0.1, 30000), np.zeros(30000)])
-    leaves = np.column_stack([rng.uniform(0, 0.8, 10000), rng.uniform(-0.05, 0.05, 10000),
-                              np.full(10000, 0.25)])
+    leaves = np.column_stack(
+        [rng.uniform(0, 0.8, 10000), rng.uniform(-0.05, 0.05, 10000), np.full(10000, 0.25)]
+    )
     parts, colours, inst = [ground, leaves], [(120, 90, 60)] * 30000 + [(60, 140, 50)] * 10000, []
     inst = [np.zeros(40000, np.uint32)]
     for k in range(n_fruit):

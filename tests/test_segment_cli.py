@@ -6,12 +6,12 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
+from test_segment_model import TINY, toy_row
 
 from fruitpipe.cli import main
 from fruitpipe.io.fruits import read_fruits
-from fruitpipe.io.points import PointTable, write_points
 from fruitpipe.io.instances import read_instances, write_instances
-from test_segment_model import TINY, toy_row
+from fruitpipe.io.points import PointTable, write_points
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -37,31 +37,93 @@ def rows(tmp_path_factory):
 
 def test_train_infer_baseline_evaluate_report(rows):
     folder, p = rows
-    settings = json.dumps({**TINY, "train": {**TINY["train"], "epochs": 2, "steps_per_epoch": 2, "val_every": 1}})
+    settings = json.dumps(
+        {**TINY, "train": {**TINY["train"], "epochs": 2, "steps_per_epoch": 2, "val_every": 1}}
+    )
     model, bw = folder / "segmenter.pt", folder / "bandwidth.csv"
-    assert main(["segment", "train", "--train", str(p["train"]), "--val", str(p["val"]), "--settings", settings,
-                 "--out", str(model), "--bandwidth-table", str(bw)]) == 0
+    assert (
+        main(
+            [
+                "segment",
+                "train",
+                "--train",
+                str(p["train"]),
+                "--val",
+                str(p["val"]),
+                "--settings",
+                settings,
+                "--out",
+                str(model),
+                "--bandwidth-table",
+                str(bw),
+            ]
+        )
+        == 0
+    )
     assert list(pd.read_csv(bw)["bandwidth"]) == [0.01, 0.02]
     ckpt = torch.load(model, weights_only=True)
     assert ckpt["config"]["model"]["channels"] == TINY["model"]["channels"]
     outs = {}
-    for name, extra in (("minkpanoptic", ["segment", "infer", "--model", str(model)]),
-                        ("classical", None)):
+    for name, extra in (("minkpanoptic", ["segment", "infer", "--model", str(model)]), ("classical", None)):
         if extra is None:
             cls = folder / "classical.json"
-            assert main(["segment", "baseline-tune", "--val", str(p["val"]), "--settings",
-                         json.dumps({"n_trials": 4}), "--out", str(cls), "--trials", str(folder / "t.csv")]) == 0
+            assert (
+                main(
+                    [
+                        "segment",
+                        "baseline-tune",
+                        "--val",
+                        str(p["val"]),
+                        "--settings",
+                        json.dumps({"n_trials": 4}),
+                        "--out",
+                        str(cls),
+                        "--trials",
+                        str(folder / "t.csv"),
+                    ]
+                )
+                == 0
+            )
             extra = ["segment", "baseline", "--params", str(cls)]
         inst, fruits = folder / f"{name}_inst.parquet", folder / f"{name}_fruits.parquet"
-        assert main(extra + ["--points", str(p["test"]), "--name", name, "--out-instances", str(inst),
-                             "--out-fruits", str(fruits)]) == 0
+        assert (
+            main(
+                extra
+                + [
+                    "--points",
+                    str(p["test"]),
+                    "--name",
+                    name,
+                    "--out-instances",
+                    str(inst),
+                    "--out-fruits",
+                    str(fruits),
+                ]
+            )
+            == 0
+        )
         instance, confidence = read_instances(inst, len(toy_row(2)))
         table = read_fruits(fruits)
         assert len(table) == len(np.unique(instance[instance > 0]))
         outs[name] = inst
     metrics = folder / "test.csv"
-    assert main(["segment", "evaluate", "--points", str(p["test"]), "--session", "test", "--out", str(metrics),
-                 "--predictions"] + [f"{k}={v}" for k, v in outs.items()]) == 0
+    assert (
+        main(
+            [
+                "segment",
+                "evaluate",
+                "--points",
+                str(p["test"]),
+                "--session",
+                "test",
+                "--out",
+                str(metrics),
+                "--predictions",
+            ]
+            + [f"{k}={v}" for k, v in outs.items()]
+        )
+        == 0
+    )
     frame = pd.read_csv(metrics)
     assert list(frame.columns) == ["session", "method", "class", "IoU", "RQ", "SQ", "PQ"]
     assert len(frame) == 6 and set(frame["method"]) == {"minkpanoptic", "classical"}
@@ -77,14 +139,68 @@ def test_bad_inputs_give_one_line_and_no_output(rows, capsys):
     short = folder / "short.parquet"
     write_instances(short, np.zeros(5, np.uint32), np.zeros(5, np.float32))
     cases = [
-        (["segment", "evaluate", "--points", str(p["test"]), "--session", "s", "--predictions", f"m={short}",
-          "--out", str(out)], "rows, but the point table has"),
-        (["segment", "evaluate", "--points", str(p["unlabelled"]), "--session", "s", "--predictions",
-          f"m={short}", "--out", str(out)], "no ground-truth 'instance' column"),
-        (["segment", "infer", "--model", str(p["test"]), "--points", str(p["test"]), "--name", "x",
-          "--out-instances", str(out), "--out-fruits", str(out)], "not a segmenter checkpoint"),
-        (["segment", "train", "--train", str(p["train"]), "--settings", '{"model": {"voxel": 1}}',
-          "--out", str(out), "--bandwidth-table", str(out)], "unknown key(s) voxel"),
+        (
+            [
+                "segment",
+                "evaluate",
+                "--points",
+                str(p["test"]),
+                "--session",
+                "s",
+                "--predictions",
+                f"m={short}",
+                "--out",
+                str(out),
+            ],
+            "rows, but the point table has",
+        ),
+        (
+            [
+                "segment",
+                "evaluate",
+                "--points",
+                str(p["unlabelled"]),
+                "--session",
+                "s",
+                "--predictions",
+                f"m={short}",
+                "--out",
+                str(out),
+            ],
+            "no ground-truth 'instance' column",
+        ),
+        (
+            [
+                "segment",
+                "infer",
+                "--model",
+                str(p["test"]),
+                "--points",
+                str(p["test"]),
+                "--name",
+                "x",
+                "--out-instances",
+                str(out),
+                "--out-fruits",
+                str(out),
+            ],
+            "not a segmenter checkpoint",
+        ),
+        (
+            [
+                "segment",
+                "train",
+                "--train",
+                str(p["train"]),
+                "--settings",
+                '{"model": {"voxel": 1}}',
+                "--out",
+                str(out),
+                "--bandwidth-table",
+                str(out),
+            ],
+            "unknown key(s) voxel",
+        ),
     ]
     for argv, message in cases:
         assert main(argv) == 2

@@ -5,8 +5,14 @@ import pytest
 import torch
 
 from fruitpipe.io.points import PointTable
-from fruitpipe.segment.data import (Augmentation, augment, crop_indices, instance_centres, sample_batch,
-                                    scene_from_points)
+from fruitpipe.segment.data import (
+    Augmentation,
+    augment,
+    crop_indices,
+    instance_centres,
+    sample_batch,
+    scene_from_points,
+)
 from fruitpipe.segment.infer import segment_row
 from fruitpipe.segment.loss import LossWeights, lovasz_softmax, segmentation_loss
 from fruitpipe.segment.model import ModelConfig, PanopticNet
@@ -18,13 +24,25 @@ def toy_row(seed=0, length=0.6, n_fruit=8):
     """Ground (brown), leaves (green discs) and fruit (red spheres) along x: ~15 k points."""
     rng = np.random.default_rng(seed)
     area = lambda a: int(a / 4e-6)  # one point per 2 mm x 2 mm  # noqa: E731
-    parts = [(np.column_stack([rng.uniform(0, length, area(length * 0.2)),
-                               rng.uniform(-0.1, 0.1, area(length * 0.2)), np.zeros(area(length * 0.2))]),
-              (120, 90, 60), 0)]
+    parts = [
+        (
+            np.column_stack(
+                [
+                    rng.uniform(0, length, area(length * 0.2)),
+                    rng.uniform(-0.1, 0.1, area(length * 0.2)),
+                    np.zeros(area(length * 0.2)),
+                ]
+            ),
+            (120, 90, 60),
+            0,
+        )
+    ]
     for k in range(6):
         r = np.sqrt(rng.uniform(0, 1, 400)) * 0.03
         a = rng.uniform(0, 2 * np.pi, 400)
-        leaf = np.column_stack([length * (k + 0.5) / 6 + r * np.cos(a), r * np.sin(a), 0.2 + 0.3 * r * np.sin(a)])
+        leaf = np.column_stack(
+            [length * (k + 0.5) / 6 + r * np.cos(a), r * np.sin(a), 0.2 + 0.3 * r * np.sin(a)]
+        )
         parts.append((leaf, (60, 140, 50), 0))
     for k in range(n_fruit):
         radius = rng.uniform(0.008, 0.015)
@@ -47,11 +65,23 @@ def one_thread():
     torch.set_num_threads(before)
 
 
-TINY = {"model": {"voxel_size": 0.006, "channels": [8, 8, 8, 16, 16, 16, 8, 8, 8],
-                  "offset_channels": [8, 8], "offset_hidden": 8},
-        "train": {"epochs": 4, "steps_per_epoch": 5, "batch_size": 1, "lr": 0.01, "crop_width": 0.3,
-                  "val_every": 2},
-        "infer": {"tile_width": 0.3, "tile_overlap": 0.1, "bandwidth_grid": [0.01, 0.02]}}
+TINY = {
+    "model": {
+        "voxel_size": 0.006,
+        "channels": [8, 8, 8, 16, 16, 16, 8, 8, 8],
+        "offset_channels": [8, 8],
+        "offset_hidden": 8,
+    },
+    "train": {
+        "epochs": 4,
+        "steps_per_epoch": 5,
+        "batch_size": 1,
+        "lr": 0.01,
+        "crop_width": 0.3,
+        "val_every": 2,
+    },
+    "infer": {"tile_width": 0.3, "tile_overlap": 0.1, "bandwidth_grid": [0.01, 0.02]},
+}
 
 
 def test_lovasz_softmax_is_zero_when_perfect_and_matches_hand_case():
@@ -76,8 +106,9 @@ def test_cross_entropy_supervises_background_points():
 
 def test_offset_loss_only_on_fruit_points():
     offsets = torch.tensor([[9.0, 9, 9], [1.0, 0, 0]])
-    terms = segmentation_loss(torch.zeros(2, 2), offsets, torch.tensor([0, 1]), torch.zeros(2, 3),
-                              LossWeights(0, 0, 1))
+    terms = segmentation_loss(
+        torch.zeros(2, 2), offsets, torch.tensor([0, 1]), torch.zeros(2, 3), LossWeights(0, 0, 1)
+    )
     assert float(terms["offset"]) == pytest.approx(1.0)
 
 
@@ -93,8 +124,10 @@ def test_augmented_offsets_point_at_the_augmented_fruit_centre():
     assert whole
     for i in whole:
         assert np.allclose(centre[inst == i], xyz[inst == i].mean(axis=0), atol=1e-9)
-    assert np.allclose(instance_centres(np.array([[0.0, 0, 0], [2, 0, 0], [5, 5, 5]]), np.array([3, 3, 0])),
-                       [[1, 0, 0], [1, 0, 0], [0, 0, 0]])
+    assert np.allclose(
+        instance_centres(np.array([[0.0, 0, 0], [2, 0, 0], [5, 5, 5]]), np.array([3, 3, 0])),
+        [[1, 0, 0], [1, 0, 0], [0, 0, 0]],
+    )
 
 
 def test_network_returns_per_point_outputs():

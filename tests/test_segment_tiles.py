@@ -16,8 +16,7 @@ def sphere(rng, centre, radius, n):
 def row_scene(seed=0, length=1.5):
     """A ground plane along x plus fruit spheres, many of them on seams and at both ends."""
     rng = np.random.default_rng(seed)
-    ground = np.column_stack([rng.uniform(0, length, 20000), rng.uniform(-0.1, 0.1, 20000),
-                              np.zeros(20000)])
+    ground = np.column_stack([rng.uniform(0, length, 20000), rng.uniform(-0.1, 0.1, 20000), np.zeros(20000)])
     tiles = make_tiles(ground[:, 0], WIDTH, OVERLAP)
     # Put fruit exactly on every cut edge, core boundary and both row ends, plus random ones.
     special = [t.start for t in tiles] + [t.end for t in tiles] + [t.core_end for t in tiles[:-1]]

@@ -15,18 +15,18 @@ import os
 import re
 import shutil
 import subprocess
-from pathlib import Path
 
 import pytest
-
 from conftest import REPO, run_snakemake, workflow_products, write_config
 
 SCRIPT = REPO / "scripts" / "slurm_localhost.sh"
 PROFILE = REPO / "workflow" / "profiles" / "slurm"
 # The furthest end products that run end to end; the settings keep them test-sized.
 TARGETS = ["results/reid_metrics.csv"]
-SETTINGS = {"reid_eval": {"methods": ["nn", "riccardi", "attention"], "instances": ["ground_truth"]},
-            "reid": {"train": {"steps": 4, "eval_every": 2}}}
+SETTINGS = {
+    "reid_eval": {"methods": ["nn", "riccardi", "attention"], "instances": ["ground_truth"]},
+    "reid": {"train": {"steps": 4, "eval_every": 2}},
+}
 # No slurmdbd on localhost: job states come from squeue (slurm.conf keeps finished jobs an
 # hour); a short first status check keeps a test-sized run from idling between waves.
 LOCALHOST_OPTIONS = ["--slurm-status-command", "squeue", "--slurm-init-seconds-before-status-checks", "1"]
@@ -68,24 +68,39 @@ def submitted_jobs(output: str) -> dict[str, dict[str, object]]:
     requests = {}
     for rule, block in JOB_BLOCK.findall(output):
         jobid = re.search(r"^\s+jobid: (\d+)$", block, re.MULTILINE).group(1)
-        resources = dict(item.split("=", 1) for item in
-                         re.search(r"^\s+resources: (.*)$", block, re.MULTILINE).group(1).split(", "))
+        resources = dict(
+            item.split("=", 1)
+            for item in re.search(r"^\s+resources: (.*)$", block, re.MULTILINE).group(1).split(", ")
+        )
         threads = re.search(r"^\s+threads: (\d+)$", block, re.MULTILINE)
-        requests[jobid] = {"rule": rule, "threads": int(threads.group(1)) if threads else 1,
-                           "mem_mb": int(resources["mem_mb"]), "runtime": int(resources["runtime"])}
+        requests[jobid] = {
+            "rule": rule,
+            "threads": int(threads.group(1)) if threads else 1,
+            "mem_mb": int(resources["mem_mb"]),
+            "runtime": int(resources["runtime"]),
+        }
     return {slurm_id: requests[jobid] for jobid, slurm_id in SUBMITTED.findall(output)}
 
 
 def granted(slurm_ids) -> dict[str, dict[str, object]]:
     """What SLURM recorded for each job: state, memory, CPUs, time limit."""
-    table = subprocess.run(["squeue", "--states=all", "--noheader", "--jobs", ",".join(slurm_ids),
-                            "--format=%i|%T|%m|%C|%l|%k"], capture_output=True, text=True, check=True).stdout
+    table = subprocess.run(
+        ["squeue", "--states=all", "--noheader", "--jobs", ",".join(slurm_ids), "--format=%i|%T|%m|%C|%l|%k"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     rows = {}
     for line in table.splitlines():
         slurm_id, state, memory, cpus, limit, comment = line.split("|")
         assert memory.endswith("M"), line
-        rows[slurm_id] = {"state": state, "mem_mb": int(memory[:-1]), "threads": int(cpus),
-                          "runtime": minutes(limit), "rule": comment.removeprefix("rule_").split("_wildcards_")[0]}
+        rows[slurm_id] = {
+            "state": state,
+            "mem_mb": int(memory[:-1]),
+            "threads": int(cpus),
+            "runtime": minutes(limit),
+            "rule": comment.removeprefix("rule_").split("_wildcards_")[0],
+        }
     return rows
 
 
@@ -103,8 +118,9 @@ def test_season_on_slurm_matches_a_local_run(slurm_cluster, tiny_season, tmp_pat
     for workdir in (local, cluster):
         write_config(workdir, tiny_season / "sessions.tsv", **SETTINGS)
     run_snakemake(local, *TARGETS)
-    proc = run_snakemake(cluster, "--executor", "slurm", "--profile", PROFILE, *LOCALHOST_OPTIONS,
-                         *TARGETS, timeout=1800)
+    proc = run_snakemake(
+        cluster, "--executor", "slurm", "--profile", PROFILE, *LOCALHOST_OPTIONS, *TARGETS, timeout=1800
+    )
 
     expected = workflow_products(local)
     assert any(name.endswith(".csv") for name in expected) and len(expected) > 10
@@ -115,7 +131,9 @@ def test_season_on_slurm_matches_a_local_run(slurm_cluster, tiny_season, tmp_pat
     asked = submitted_jobs(proc.stdout + proc.stderr)
     planned = int(re.search(r"^total\s+(\d+)$", proc.stdout + proc.stderr, re.MULTILINE).group(1))
     local_jobs = len(re.findall(r"^localrule \w+:$", proc.stdout + proc.stderr, re.MULTILINE))
-    assert len(asked) + local_jobs == planned and asked, "every job but the declared local rules goes through sbatch"
+    assert len(asked) + local_jobs == planned and asked, (
+        "every job but the declared local rules goes through sbatch"
+    )
     recorded = granted(asked)
     for slurm_id, request in asked.items():
         assert recorded[slurm_id] == {"state": "COMPLETED", **request}, slurm_id

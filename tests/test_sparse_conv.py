@@ -9,12 +9,15 @@ import torch.nn.functional as F
 from fruitpipe.sparse import SparseTensor
 from fruitpipe.sparse import nn as spnn
 
-DEVICES = ["cpu", pytest.param("cuda", marks=pytest.mark.skipif(
-    not torch.cuda.is_available(), reason="no CUDA device"))]
+DEVICES = [
+    "cpu",
+    pytest.param("cuda", marks=pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")),
+]
 
 
-def random_sites(n_batch: int, size: int, density: float, stride: int, seed: int,
-                 device: str) -> torch.Tensor:
+def random_sites(
+    n_batch: int, size: int, density: float, stride: int, seed: int, device: str
+) -> torch.Tensor:
     """Distinct (batch, x, y, z) sites at `stride`, shifted to include negative coordinates."""
     g = torch.Generator().manual_seed(seed)
     occupied = torch.rand(n_batch, size, size, size, generator=g) < density
@@ -23,8 +26,14 @@ def random_sites(n_batch: int, size: int, density: float, stride: int, seed: int
     return coords[torch.randperm(coords.shape[0], generator=g)].to(device)
 
 
-def to_dense(coords: torch.Tensor, feats: torch.Tensor, low: torch.Tensor, step: int,
-             shape: tuple[int, int, int], n_batch: int) -> torch.Tensor:
+def to_dense(
+    coords: torch.Tensor,
+    feats: torch.Tensor,
+    low: torch.Tensor,
+    step: int,
+    shape: tuple[int, int, int],
+    n_batch: int,
+) -> torch.Tensor:
     grid = feats.new_zeros((n_batch, feats.shape[1], *shape))
     idx = (coords[:, 1:] - low) // step
     grid[coords[:, 0], :, idx[:, 0], idx[:, 1], idx[:, 2]] = feats
@@ -53,8 +62,9 @@ def dense_weight(layer, transposed: bool = False) -> torch.Tensor:
     return dense_layout(layer.weight.detach(), layer, transposed).clone().requires_grad_()
 
 
-def check_grads(out_sparse, out_dense_at_sites, feats, dense_in, layer, weight_dense, in_sites,
-                transposed=False):
+def check_grads(
+    out_sparse, out_dense_at_sites, feats, dense_in, layer, weight_dense, in_sites, transposed=False
+):
     """Same loss through both paths: gradients of input features and weights must agree."""
     g = torch.Generator().manual_seed(7)
     probe = torch.randn(out_sparse.shape, generator=g, dtype=out_sparse.dtype).to(out_sparse.device)
@@ -65,15 +75,18 @@ def check_grads(out_sparse, out_dense_at_sites, feats, dense_in, layer, weight_d
 
 
 @pytest.mark.parametrize("device", DEVICES)
-@pytest.mark.parametrize("kernel_size,dilation,stride,c_in,c_out,dtype", [
-    (3, 1, 1, 3, 5, torch.float64),
-    (3, 1, 1, 16, 16, torch.float32),
-    (5, 1, 1, 2, 4, torch.float64),
-    (3, 2, 1, 4, 3, torch.float64),
-    (1, 1, 1, 4, 6, torch.float64),
-    (3, 1, 2, 3, 2, torch.float64),
-    (5, 2, 2, 2, 3, torch.float32),
-])
+@pytest.mark.parametrize(
+    "kernel_size,dilation,stride,c_in,c_out,dtype",
+    [
+        (3, 1, 1, 3, 5, torch.float64),
+        (3, 1, 1, 16, 16, torch.float32),
+        (5, 1, 1, 2, 4, torch.float64),
+        (3, 2, 1, 4, 3, torch.float64),
+        (1, 1, 1, 4, 6, torch.float64),
+        (3, 1, 2, 3, 2, torch.float64),
+        (5, 2, 2, 2, 3, torch.float32),
+    ],
+)
 def test_submanifold_matches_dense(device, kernel_size, dilation, stride, c_in, c_out, dtype):
     n_batch, size = 2, 9
     coords = random_sites(n_batch, size, 0.3, stride, seed=kernel_size * 10 + dilation, device=device)
@@ -86,12 +99,12 @@ def test_submanifold_matches_dense(device, kernel_size, dilation, stride, c_in, 
     low = torch.full((3,), -(size // 2) * stride, device=device)
     dense_in = to_dense(coords, feats.detach(), low, stride, (size,) * 3, n_batch).requires_grad_()
     weight_dense = dense_weight(layer)
-    dense_out = F.conv3d(dense_in, weight_dense, padding=(kernel_size // 2) * dilation,
-                         dilation=dilation)
+    dense_out = F.conv3d(dense_in, weight_dense, padding=(kernel_size // 2) * dilation, dilation=dilation)
     expected = at_sites(dense_out, coords, low, stride)
     assert_close(out.feats, expected)
-    check_grads(out.feats, expected, feats, dense_in, layer,
-                weight_dense, lambda g: at_sites(g, coords, low, stride))
+    check_grads(
+        out.feats, expected, feats, dense_in, layer, weight_dense, lambda g: at_sites(g, coords, low, stride)
+    )
 
 
 def coarse_geometry(coords: torch.Tensor, stride: int):
@@ -103,12 +116,15 @@ def coarse_geometry(coords: torch.Tensor, stride: int):
 
 
 @pytest.mark.parametrize("device", DEVICES)
-@pytest.mark.parametrize("kernel_size,stride,c_in,c_out,dtype", [
-    (2, 1, 3, 5, torch.float64),
-    (3, 1, 4, 2, torch.float64),
-    (2, 2, 2, 3, torch.float64),
-    (3, 2, 16, 8, torch.float32),
-])
+@pytest.mark.parametrize(
+    "kernel_size,stride,c_in,c_out,dtype",
+    [
+        (2, 1, 3, 5, torch.float64),
+        (3, 1, 4, 2, torch.float64),
+        (2, 2, 2, 3, torch.float64),
+        (3, 2, 16, 8, torch.float32),
+    ],
+)
 def test_strided_matches_dense(device, kernel_size, stride, c_in, c_out, dtype):
     n_batch = 2
     coords = random_sites(n_batch, 9, 0.25, stride, seed=kernel_size + 3 * stride, device=device)
@@ -128,23 +144,28 @@ def test_strided_matches_dense(device, kernel_size, stride, c_in, c_out, dtype):
     dense_out = F.conv3d(dense_in, weight_dense, stride=2, padding=(kernel_size - 1) // 2)
     expected = at_sites(dense_out, out.coords, low, 2 * stride)
     assert_close(out.feats, expected)
-    check_grads(out.feats, expected, feats, dense_in, layer,
-                weight_dense, lambda g: at_sites(g, coords, low, stride))
+    check_grads(
+        out.feats, expected, feats, dense_in, layer, weight_dense, lambda g: at_sites(g, coords, low, stride)
+    )
 
 
 @pytest.mark.parametrize("device", DEVICES)
-@pytest.mark.parametrize("kernel_size,stride,c_in,c_out,dtype,shared", [
-    (2, 1, 3, 4, torch.float64, True),
-    (3, 1, 2, 5, torch.float64, True),
-    (3, 1, 2, 5, torch.float64, False),
-    (2, 2, 16, 16, torch.float32, False),
-    (3, 2, 4, 3, torch.float32, True),
-])
+@pytest.mark.parametrize(
+    "kernel_size,stride,c_in,c_out,dtype,shared",
+    [
+        (2, 1, 3, 4, torch.float64, True),
+        (3, 1, 2, 5, torch.float64, True),
+        (3, 1, 2, 5, torch.float64, False),
+        (2, 2, 16, 16, torch.float32, False),
+        (3, 2, 4, 3, torch.float32, True),
+    ],
+)
 def test_transposed_matches_dense(device, kernel_size, stride, c_in, c_out, dtype, shared):
     n_batch = 2
     fine_coords = random_sites(n_batch, 9, 0.25, stride, seed=11 + kernel_size, device=device)
-    fine = SparseTensor(fine_coords, torch.zeros(fine_coords.shape[0], 1, dtype=dtype, device=device),
-                        stride=stride)
+    fine = SparseTensor(
+        fine_coords, torch.zeros(fine_coords.shape[0], 1, dtype=dtype, device=device), stride=stride
+    )
     down = spnn.SparseConv3d(1, 1, 2).to(device, dtype)(fine)
     coarse_coords = down.coords if shared else down.coords.clone()
     torch.manual_seed(2)
@@ -155,16 +176,24 @@ def test_transposed_matches_dense(device, kernel_size, stride, c_in, c_out, dtyp
     assert torch.equal(out.coords, fine_coords) and out.stride == stride
 
     low, fine_size, coarse_size = coarse_geometry(fine_coords, stride)
-    dense_in = to_dense(coarse_coords, feats.detach(), low, 2 * stride, (coarse_size,) * 3,
-                        n_batch).requires_grad_()
+    dense_in = to_dense(
+        coarse_coords, feats.detach(), low, 2 * stride, (coarse_size,) * 3, n_batch
+    ).requires_grad_()
     weight_dense = dense_weight(layer, transposed=True)
     padding = (kernel_size - 1) // 2
-    dense_out = F.conv_transpose3d(dense_in, weight_dense, stride=2, padding=padding,
-                                   output_padding=padding)
+    dense_out = F.conv_transpose3d(dense_in, weight_dense, stride=2, padding=padding, output_padding=padding)
     expected = at_sites(dense_out, fine_coords, low, stride)
     assert_close(out.feats, expected)
-    check_grads(out.feats, expected, feats, dense_in, layer,
-                weight_dense, lambda g: at_sites(g, coarse_coords, low, 2 * stride), transposed=True)
+    check_grads(
+        out.feats,
+        expected,
+        feats,
+        dense_in,
+        layer,
+        weight_dense,
+        lambda g: at_sites(g, coarse_coords, low, 2 * stride),
+        transposed=True,
+    )
 
 
 @pytest.fixture

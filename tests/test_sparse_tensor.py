@@ -11,12 +11,15 @@ from fruitpipe.sparse import SparseTensor, cat, devoxelize, global_avg_pool, glo
 from fruitpipe.sparse import nn as spnn
 from fruitpipe.sparse.parallel import run_row_blocks
 
-DEVICES = ["cpu", pytest.param("cuda", marks=pytest.mark.skipif(
-    not torch.cuda.is_available(), reason="no CUDA device"))]
+DEVICES = [
+    "cpu",
+    pytest.param("cuda", marks=pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")),
+]
 
 
-def brute_force_submanifold(coords: torch.Tensor, feats: torch.Tensor, weight: torch.Tensor,
-                            kernel_size: int, dilation: int = 1) -> torch.Tensor:
+def brute_force_submanifold(
+    coords: torch.Tensor, feats: torch.Tensor, weight: torch.Tensor, kernel_size: int, dilation: int = 1
+) -> torch.Tensor:
     """Oracle by a Python dict of sites: out[i] = sum over offsets of feats[neighbour] @ w[k]."""
     index = {tuple(c): i for i, c in enumerate(coords.tolist())}
     half = kernel_size // 2
@@ -24,7 +27,9 @@ def brute_force_submanifold(coords: torch.Tensor, feats: torch.Tensor, weight: t
     out = torch.zeros(coords.shape[0], weight.shape[2], dtype=feats.dtype)
     for i, (bt, x, y, z) in enumerate(coords.tolist()):
         for k, (a, b, c) in enumerate(taps):
-            j = index.get((bt, x + (a - half) * dilation, y + (b - half) * dilation, z + (c - half) * dilation))
+            j = index.get(
+                (bt, x + (a - half) * dilation, y + (b - half) * dilation, z + (c - half) * dilation)
+            )
             if j is not None:
                 out[i] += feats[j] @ weight[k]
     return out
@@ -32,8 +37,9 @@ def brute_force_submanifold(coords: torch.Tensor, feats: torch.Tensor, weight: t
 
 @pytest.mark.parametrize("device", DEVICES)
 def test_voxelize_means_and_inverse_by_hand(device):
-    xyz = torch.tensor([[0.1, 0.2, 0.3], [0.4, 0.9, 0.0], [-0.1, 0.0, 0.0], [1.5, 0.0, 0.0],
-                        [1.9, 0.5, 0.5]], device=device)
+    xyz = torch.tensor(
+        [[0.1, 0.2, 0.3], [0.4, 0.9, 0.0], [-0.1, 0.0, 0.0], [1.5, 0.0, 0.0], [1.9, 0.5, 0.5]], device=device
+    )
     feats = torch.tensor([[1.0], [3.0], [10.0], [4.0], [6.0]], device=device)
     st, inverse = voxelize(xyz, feats, voxel_size=1.0)
     assert st.coords.tolist() == [[0, -1, 0, 0], [0, 0, 0, 0], [0, 1, 0, 0]]
@@ -70,8 +76,9 @@ def test_large_coordinates_memory_follows_occupied_voxels():
     xyz = (centres[:, None, :] + local).reshape(-1, 3)
     batch = torch.randint(0, 3, (xyz.shape[0], 1), generator=g)
     coords = torch.unique(torch.cat([batch, xyz], dim=1), dim=0)
-    coords = torch.cat([coords, torch.tensor([[0, -500_000, -500_000, -500_000],
-                                              [2, 499_999, 499_999, 499_999]])])
+    coords = torch.cat(
+        [coords, torch.tensor([[0, -500_000, -500_000, -500_000], [2, 499_999, 499_999, 499_999]])]
+    )
     feats = torch.randn(coords.shape[0], 3, generator=g, dtype=torch.float64)
     layer = spnn.SubMConv3d(3, 2, 3).double()
     x = SparseTensor(coords, feats)
@@ -90,12 +97,21 @@ def test_batch_items_never_mix(device):
     g = torch.Generator().manual_seed(9)
     xyz = torch.unique(torch.randint(0, 6, (80, 3), generator=g), dim=0)
     n = xyz.shape[0]
-    coords = torch.cat([torch.cat([torch.zeros(n, 1, dtype=torch.long), xyz], 1),
-                        torch.cat([torch.ones(n, 1, dtype=torch.long), xyz], 1)]).to(device)
+    coords = torch.cat(
+        [
+            torch.cat([torch.zeros(n, 1, dtype=torch.long), xyz], 1),
+            torch.cat([torch.ones(n, 1, dtype=torch.long), xyz], 1),
+        ]
+    ).to(device)
     feats = torch.randn(2 * n, 4, generator=g).to(device)
     torch.manual_seed(0)
-    net = torch.nn.ModuleDict({"a": spnn.SubMConv3d(4, 4), "down": spnn.SparseConv3d(4, 4, 3),
-                               "up": spnn.SparseConvTranspose3d(4, 4, 3)}).to(device)
+    net = torch.nn.ModuleDict(
+        {
+            "a": spnn.SubMConv3d(4, 4),
+            "down": spnn.SparseConv3d(4, 4, 3),
+            "up": spnn.SparseConvTranspose3d(4, 4, 3),
+        }
+    ).to(device)
 
     def run(c, f):
         x = SparseTensor(c, f)
@@ -112,8 +128,9 @@ def test_batch_items_never_mix(device):
 
 @pytest.mark.parametrize("device", DEVICES)
 def test_global_pools_per_batch_item(device):
-    coords = torch.tensor([[0, 0, 0, 0], [1, 5, 5, 5], [0, 1, 0, 0], [2, 0, 0, 1], [1, 0, 0, 0]],
-                          device=device)
+    coords = torch.tensor(
+        [[0, 0, 0, 0], [1, 5, 5, 5], [0, 1, 0, 0], [2, 0, 0, 1], [1, 0, 0, 0]], device=device
+    )
     feats = torch.tensor([[1.0, -1.0], [2.0, 8.0], [3.0, -5.0], [4.0, 0.5], [6.0, 2.0]], device=device)
     x = SparseTensor(coords, feats)
     assert global_avg_pool(x).tolist() == [[2.0, -3.0], [4.0, 5.0], [4.0, 0.5]]
@@ -138,8 +155,13 @@ def test_cat_and_feature_layers_keep_coordinates():
 
 def test_kernel_maps_are_shared_across_layers_and_down_up_round_trip():
     g = torch.Generator().manual_seed(4)
-    coords = torch.cat([torch.zeros(60, 1, dtype=torch.long),
-                        torch.unique(torch.randint(-8, 8, (60, 3), generator=g), dim=0)[:60]], 1)
+    coords = torch.cat(
+        [
+            torch.zeros(60, 1, dtype=torch.long),
+            torch.unique(torch.randint(-8, 8, (60, 3), generator=g), dim=0)[:60],
+        ],
+        1,
+    )
     x = SparseTensor(coords, torch.randn(coords.shape[0], 4, generator=g))
     a, b = spnn.SubMConv3d(4, 4), spnn.SubMConv3d(4, 4)
     y = b(a(x))
@@ -153,8 +175,13 @@ def test_kernel_maps_are_shared_across_layers_and_down_up_round_trip():
 
 def test_residual_block_projects_when_channels_change():
     g = torch.Generator().manual_seed(2)
-    coords = torch.cat([torch.zeros(40, 1, dtype=torch.long),
-                        torch.unique(torch.randint(0, 5, (60, 3), generator=g), dim=0)[:40]], 1)
+    coords = torch.cat(
+        [
+            torch.zeros(40, 1, dtype=torch.long),
+            torch.unique(torch.randint(0, 5, (60, 3), generator=g), dim=0)[:40],
+        ],
+        1,
+    )
     x = SparseTensor(coords, torch.randn(coords.shape[0], 3, generator=g))
     block = spnn.ResidualBlock(3, 5).eval()
     y = block(x)
@@ -170,9 +197,16 @@ def test_state_dict_round_trip():
     torch.manual_seed(0)
 
     def make():
-        return torch.nn.ModuleList([spnn.SubMConv3d(3, 4, 3, bias=True), spnn.BatchNorm(4),
-                                    spnn.SparseConv3d(4, 6, 2), spnn.SparseConvTranspose3d(6, 4, 2),
-                                    spnn.ResidualBlock(4, 2), spnn.Linear(2, 2)])
+        return torch.nn.ModuleList(
+            [
+                spnn.SubMConv3d(3, 4, 3, bias=True),
+                spnn.BatchNorm(4),
+                spnn.SparseConv3d(4, 6, 2),
+                spnn.SparseConvTranspose3d(6, 4, 2),
+                spnn.ResidualBlock(4, 2),
+                spnn.Linear(2, 2),
+            ]
+        )
 
     src = make()
     buffer = io.BytesIO()

@@ -52,8 +52,12 @@ def read_written(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
         return np.concatenate(xyz), np.concatenate(rgb), np.concatenate(inten), labels
     if path.suffix == ".ply":
         v = PlyData.read(str(path))["vertex"].data
-        return (np.stack([v["x"], v["y"], v["z"]], axis=1), np.stack([v["red"], v["green"], v["blue"]], axis=1),
-                v["intensity"], v["instance"])
+        return (
+            np.stack([v["x"], v["y"], v["z"]], axis=1),
+            np.stack([v["red"], v["green"], v["blue"]], axis=1),
+            v["intensity"],
+            v["instance"],
+        )
     las = laspy.read(str(path))
     rgb = np.stack([las.red, las.green, las.blue], axis=1) // 257
     return np.stack([las.x, las.y, las.z], axis=1), rgb, las.intensity / 65535.0, np.asarray(las.instance)
@@ -71,7 +75,8 @@ def test_same_seed_same_season_and_bytes(season, written, tmp_path):
         assert (tmp_path / name).read_bytes() == (written / name).read_bytes(), name
     other = generate_season(make_params("tiny"), SEED + 1)
     assert len(other.sessions[0].points()) != len(season.sessions[0].points()) or not np.array_equal(
-        other.sessions[0].points().xyz, season.sessions[0].points().xyz)
+        other.sessions[0].points().xyz, season.sessions[0].points().xyz
+    )
 
 
 # ------------------------------------------------------------------------------ ground truth
@@ -111,7 +116,9 @@ def test_ids_follow_the_same_fruit(season):
 @pytest.mark.parametrize("mixed, slack", [(0.0, 0.002), (0.25, 0.012)])
 def test_gt_points_lie_on_their_fruit(mixed, slack):
     """Labelled points are on their fruit; mixed pixels only within 1 cm of it."""
-    session = generate_season(make_params("tiny", {"n_sessions": 1, "mixed_pixel_fraction": mixed}), SEED).sessions[0]
+    session = generate_season(
+        make_params("tiny", {"n_sessions": 1, "mixed_pixel_fraction": mixed}), SEED
+    ).sessions[0]
     points = session.points()
     xyz = to_frame(session.to_row, points.xyz)
     for fruit in session.fruits:
@@ -138,8 +145,11 @@ def test_no_fruit_interpenetrates_another_or_the_gutter():
                 assert not inside_fruit(local, b.shape).any(), (a.id, b.id)
                 touching += cKDTree(surfaces[j]).query(surfaces[i])[0].min() < 0.004
             body = surfaces[i]
-            in_gutter = (np.abs(body[:, 1]) < params.gutter_width / 2) & \
-                (body[:, 2] > params.gutter_height - params.gutter_depth) & (body[:, 2] < params.gutter_height)
+            in_gutter = (
+                (np.abs(body[:, 1]) < params.gutter_width / 2)
+                & (body[:, 2] > params.gutter_height - params.gutter_depth)
+                & (body[:, 2] < params.gutter_height)
+            )
             assert not in_gutter.any()
     assert touching > 10  # fruit often touch each other
 
@@ -171,8 +181,11 @@ def test_scanner_returns_one_point_per_bin_with_submm_noise(season):
     session = season.sessions[0]
     xyz = to_frame(session.to_row, session.points().xyz)
     half = season.params.gutter_width / 2
-    wall = (np.abs(np.abs(xyz[:, 1]) - half) < 0.004) & (xyz[:, 2] < season.params.gutter_height - 0.02) & \
-        (xyz[:, 2] > season.params.gutter_height - season.params.gutter_depth + 0.02)
+    wall = (
+        (np.abs(np.abs(xyz[:, 1]) - half) < 0.004)
+        & (xyz[:, 2] < season.params.gutter_height - 0.02)
+        & (xyz[:, 2] > season.params.gutter_height - season.params.gutter_depth + 0.02)
+    )
     residual = np.abs(xyz[wall, 1]) - half
     assert wall.sum() > 200
     assert 0.0001 < residual.std() < 0.001
@@ -223,7 +236,9 @@ def test_files_read_back_with_their_libraries(season, written):
 
 def test_misalignment_truth_maps_written_points_onto_the_row(tmp_path):
     aligned = generate_season(make_params("tiny", {"n_sessions": 2}), SEED)
-    params = make_params("tiny", {"n_sessions": 2, "misalign_translation_m": 0.5, "misalign_rotation_deg": 20})
+    params = make_params(
+        "tiny", {"n_sessions": 2, "misalign_translation_m": 0.5, "misalign_rotation_deg": 20}
+    )
     moved = generate_season(params, SEED)
     write_season(moved, tmp_path)
     for a, m in zip(aligned.sessions, moved.sessions):
@@ -258,7 +273,9 @@ def test_bad_parameters_are_one_line_errors(tmp_path, capsys):
     assert not list(tmp_path.iterdir())
     blocker = tmp_path / "a_file"
     blocker.write_text("")
-    assert main(["synth", "--preset", "tiny", "--out-dir", str(blocker / "sub"), "--set", "n_sessions=1"]) == 2
+    assert (
+        main(["synth", "--preset", "tiny", "--out-dir", str(blocker / "sub"), "--set", "n_sessions=1"]) == 2
+    )
     assert "cannot write" in capsys.readouterr().err
     with pytest.raises(FruitpipeError, match="harvest_rates"):
         make_params("tiny", {"harvest_rates": [1.5]})
@@ -271,6 +288,6 @@ def test_readme_documents_every_parameter():
     from fruitpipe.synth.params import SynthParams
 
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    section = readme[readme.index("<!-- section:synth -->"):readme.index("<!-- /section:synth -->")]
+    section = readme[readme.index("<!-- section:synth -->") : readme.index("<!-- /section:synth -->")]
     missing = [f.name for f in fields(SynthParams) if f"| `{f.name}` |" not in section]
     assert not missing

@@ -67,10 +67,9 @@ def test_reading_a_foreign_file_is_a_user_error(tmp_path):
 
 def test_atomic_path_leaves_nothing_on_error(tmp_path):
     target = tmp_path / "out.csv"
-    with pytest.raises(RuntimeError):
-        with atomic_path(target) as tmp:
-            tmp.write_text("half")
-            raise RuntimeError("killed")
+    with pytest.raises(RuntimeError), atomic_path(target) as tmp:
+        tmp.write_text("half")
+        raise RuntimeError("killed")
     assert list(tmp_path.iterdir()) == []
     with atomic_path(target) as tmp:
         tmp.write_text("whole")
@@ -79,6 +78,7 @@ def test_atomic_path_leaves_nothing_on_error(tmp_path):
 
 def test_atomic_outputs_get_the_usual_permissions(tmp_path):
     import os
+
     mask = os.umask(0o022)
     try:
         with atomic_path(tmp_path / "out.csv") as tmp:

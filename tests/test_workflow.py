@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-
 from conftest import REPO, planned_jobs, read_sheet, run_snakemake, write_config
+
 from fruitpipe.io.points import read_points
 from fruitpipe.io.read import read_scan
 
@@ -51,11 +51,16 @@ def season_run(tmp_path_factory: pytest.TempPathFactory, tiny_season: Path):
     full = read_sheet(tiny_season / "sessions.tsv")
     first = full.iloc[:-1].copy()
     for column in ("scan", "labels"):
-        first[column] = [v if v in ("", "embedded") else f"results/tiny/{Path(v).name}" for v in first[column]]
+        first[column] = [
+            v if v in ("", "embedded") else f"results/tiny/{Path(v).name}" for v in first[column]
+        ]
     first.to_csv(workdir / "sessions.tsv", sep="\t", index=False)
     # An override equal to the preset's value: passed through, and the season is unchanged.
-    write_config(workdir, workdir / "sessions.tsv",
-                 synth={"preset": "tiny", "out_dir": "results/tiny", "overrides": {"row_length": 0.4}})
+    write_config(
+        workdir,
+        workdir / "sessions.tsv",
+        synth={"preset": "tiny", "out_dir": "results/tiny", "overrides": {"row_length": 0.4}},
+    )
     proc = run_snakemake(workdir, "--printshellcmds", *season_targets(first.session))
     return {"workdir": workdir, "first": first, "full": full, "output": proc.stdout + proc.stderr}
 
@@ -64,7 +69,10 @@ def test_synth_rule_writes_exactly_the_sheets_files(season_run):
     workdir, first = season_run["workdir"], season_run["first"]
     named = [v for column in ("scan", "labels") for v in first[column] if v not in ("", "embedded")]
     assert named and all((workdir / p).is_file() for p in named)
-    assert "fruitpipe synth --preset tiny --seed 0 --set row_length=0.4 --out-dir results/tiny" in season_run["output"]
+    assert (
+        "fruitpipe synth --preset tiny --seed 0 --set row_length=0.4 --out-dir results/tiny"
+        in season_run["output"]
+    )
     assert (workdir / "results/logs/synth/season.log").is_file()
     assert (workdir / "results/benchmarks/synth/season.tsv").is_file()
 
@@ -108,7 +116,8 @@ def test_a_new_week_adds_only_its_own_jobs(season_run):
     targets = season_targets(full.session)
     jobs = planned(workdir, *targets, sessions=sheet)
     assert {"rule": "ingest", "session": added.session} in [
-        {"rule": j["rule"], "session": j.get("wildcards", "").removeprefix("session=")} for j in jobs]
+        {"rule": j["rule"], "session": j.get("wildcards", "").removeprefix("session=")} for j in jobs
+    ]
     for job in jobs:
         wildcards = dict(w.split("=", 1) for w in job.get("wildcards", "").split(", ") if w)
         if "session" in wildcards:  # a per-session or pair job: only the new week's
@@ -121,6 +130,11 @@ def test_a_new_week_adds_only_its_own_jobs(season_run):
 
 
 def test_default_profile_is_valid(season_run):
-    proc = run_snakemake(season_run["workdir"], "--workflow-profile", REPO / "workflow/profiles/default",
-                         "--dry-run", *season_targets(season_run["first"].session))
+    proc = run_snakemake(
+        season_run["workdir"],
+        "--workflow-profile",
+        REPO / "workflow/profiles/default",
+        "--dry-run",
+        *season_targets(season_run["first"].session),
+    )
     assert "workflow specific profile" in proc.stderr + proc.stdout

@@ -8,7 +8,6 @@ import os
 from pathlib import Path
 
 import pytest
-
 from conftest import REPO, run_snakemake
 
 HEADER = "session\tdate\tscan\tlabels\trole\ttransform\n"
@@ -33,8 +32,9 @@ def snakemake_in_process(workdir: Path, *args: str) -> bool:
 
     cwd = os.getcwd()
     try:
-        parser, parsed = parse_args(["--snakefile", str(REPO / "Snakefile"), "--directory", str(workdir),
-                                     "--cores", "1", *args])
+        parser, parsed = parse_args(
+            ["--snakefile", str(REPO / "Snakefile"), "--directory", str(workdir), "--cores", "1", *args]
+        )
         return bool(args_to_api(parsed, parser))
     finally:
         os.chdir(cwd)  # --directory changes the working directory of the whole process
@@ -48,33 +48,70 @@ def failure(workdir: Path, capfd: pytest.CaptureFixture, *config: str) -> str:
     return captured.err + captured.out
 
 
-@pytest.mark.parametrize("rows, expected", [
-    (GOOD_ROWS + ["w1\t2026-03-16\tc.laz\t\ttest\t\n"],
-     "sheet.tsv, line 4 (session 'w1'): duplicate session id, already used on line 2"),
-    (GOOD_ROWS + ["w3\t2026-03-16\tc.laz\t\ttset\t\n"],
-     "sheet.tsv, line 4 (session 'w3'): role: 'tset' is not one of"),
-    (GOOD_ROWS + ["w3\t2026-03-16\tmissing.laz\t\ttest\t\n"],
-     "sheet.tsv, line 4 (session 'w3'): scan: scan file missing.laz not found"),
-    (GOOD_ROWS + ["w3\t2026-02-30\tc.laz\t\ttest\t\n"],
-     "sheet.tsv, line 4 (session 'w3'): date: '2026-02-30' is not a calendar date"),
-    (GOOD_ROWS + ["w3\t16/03/2026\tc.laz\t\ttest\t\n"],
-     "sheet.tsv, line 4 (session 'w3'): date: '16/03/2026' does not match"),
-    (GOOD_ROWS + ["week 3\t2026-03-16\tc.laz\t\ttest\t\n"],
-     "sheet.tsv, line 4 (session 'week 3'): session: 'week 3' does not match"),
-    (GOOD_ROWS + ["w3\t2026-03-16\tm.txt\t\ttest\t\n"],
-     "sheet.tsv, line 4 (session 'w3'): scan: 'm.txt' does not match"),
-    (GOOD_ROWS + ["w3\t2026-03-16\tc.laz\tnone.parquet\ttest\t\n"],
-     "sheet.tsv, line 4 (session 'w3'): labels: labels file none.parquet not found"),
-    (GOOD_ROWS + ["w3\t2026-03-16\tc.laz\t\ttest\tmissing.txt\n"],
-     "sheet.tsv, line 4 (session 'w3'): transform: transform file missing.txt not found"),
-    (GOOD_ROWS + ["w3\t2026-03-16\tc.laz\n"],
-     "sheet.tsv, line 4: 3 tab-separated fields, the header has 6"),
-    (GOOD_ROWS + ["w3\t2026-03-09\tc.laz\t\ttest\t\n"],
-     "sheet.tsv: sessions w2, w3 share the date 2026-03-09"),
-    ([], "sheet.tsv: no sessions"),
-], ids=["duplicate-id", "unknown-role", "missing-scan", "bad-calendar-date", "not-iso-date",
-        "bad-id", "unknown-format", "missing-labels", "missing-transform", "short-row",
-        "same-date", "no-rows"])
+@pytest.mark.parametrize(
+    "rows, expected",
+    [
+        (
+            GOOD_ROWS + ["w1\t2026-03-16\tc.laz\t\ttest\t\n"],
+            "sheet.tsv, line 4 (session 'w1'): duplicate session id, already used on line 2",
+        ),
+        (
+            GOOD_ROWS + ["w3\t2026-03-16\tc.laz\t\ttset\t\n"],
+            "sheet.tsv, line 4 (session 'w3'): role: 'tset' is not one of",
+        ),
+        (
+            GOOD_ROWS + ["w3\t2026-03-16\tmissing.laz\t\ttest\t\n"],
+            "sheet.tsv, line 4 (session 'w3'): scan: scan file missing.laz not found",
+        ),
+        (
+            GOOD_ROWS + ["w3\t2026-02-30\tc.laz\t\ttest\t\n"],
+            "sheet.tsv, line 4 (session 'w3'): date: '2026-02-30' is not a calendar date",
+        ),
+        (
+            GOOD_ROWS + ["w3\t16/03/2026\tc.laz\t\ttest\t\n"],
+            "sheet.tsv, line 4 (session 'w3'): date: '16/03/2026' does not match",
+        ),
+        (
+            GOOD_ROWS + ["week 3\t2026-03-16\tc.laz\t\ttest\t\n"],
+            "sheet.tsv, line 4 (session 'week 3'): session: 'week 3' does not match",
+        ),
+        (
+            GOOD_ROWS + ["w3\t2026-03-16\tm.txt\t\ttest\t\n"],
+            "sheet.tsv, line 4 (session 'w3'): scan: 'm.txt' does not match",
+        ),
+        (
+            GOOD_ROWS + ["w3\t2026-03-16\tc.laz\tnone.parquet\ttest\t\n"],
+            "sheet.tsv, line 4 (session 'w3'): labels: labels file none.parquet not found",
+        ),
+        (
+            GOOD_ROWS + ["w3\t2026-03-16\tc.laz\t\ttest\tmissing.txt\n"],
+            "sheet.tsv, line 4 (session 'w3'): transform: transform file missing.txt not found",
+        ),
+        (
+            GOOD_ROWS + ["w3\t2026-03-16\tc.laz\n"],
+            "sheet.tsv, line 4: 3 tab-separated fields, the header has 6",
+        ),
+        (
+            GOOD_ROWS + ["w3\t2026-03-09\tc.laz\t\ttest\t\n"],
+            "sheet.tsv: sessions w2, w3 share the date 2026-03-09",
+        ),
+        ([], "sheet.tsv: no sessions"),
+    ],
+    ids=[
+        "duplicate-id",
+        "unknown-role",
+        "missing-scan",
+        "bad-calendar-date",
+        "not-iso-date",
+        "bad-id",
+        "unknown-format",
+        "missing-labels",
+        "missing-transform",
+        "short-row",
+        "same-date",
+        "no-rows",
+    ],
+)
 def test_bad_sheet_stops_before_any_job(tmp_path, capfd, rows, expected):
     assert expected in failure(workdir_with_sheet(tmp_path, rows), capfd)
 
@@ -104,7 +141,9 @@ print("HELPERS=" + json.dumps(dict(
     evaluated=evaluated_sessions(),
     pairs=training_pairs(), train_pairs=training_pairs("train"),
     labels={{s: labels_args(type("W", (), {{"session": s}})) for s in SESSIONS.index}},
-    label_inputs={{s: [str(p) for p in labels_inputs(type("W", (), {{"session": s}}))] for s in SESSIONS.index}},
+    label_inputs={{
+        s: [str(p) for p in labels_inputs(type("W", (), {{"session": s}}))] for s in SESSIONS.index
+    }},
     code=code("io/points.py"),
 )))
 """
@@ -122,9 +161,10 @@ def test_helpers_order_and_pair_sessions(tmp_path):
     ]
     workdir = workdir_with_sheet(tmp_path, rows)
     (workdir / "Snakefile").write_text(HELPERS.format(snakefile=str(REPO / "Snakefile")))
-    proc = run_snakemake(workdir, "--snakefile", workdir / "Snakefile", "--list-rules",
-                         config={"sessions": "sheet.tsv"})
-    line = next(l for l in proc.stdout.splitlines() if l.startswith("HELPERS="))
+    proc = run_snakemake(
+        workdir, "--snakefile", workdir / "Snakefile", "--list-rules", config={"sessions": "sheet.tsv"}
+    )
+    line = next(text for text in proc.stdout.splitlines() if text.startswith("HELPERS="))
     got = json.loads(line.removeprefix("HELPERS="))
     assert got["order"] == ["a1", "a2", "v1", "t1", "t2", "t3", "x1"]
     assert got["train"] == ["a1", "a2"] and got["test"] == ["t1", "t2", "t3"] and got["none"] == ["x1"]
@@ -132,9 +172,15 @@ def test_helpers_order_and_pair_sessions(tmp_path):
     assert got["evaluated"] == ["t1"]
     assert got["pairs"] == [["a1", "a2"], ["a2", "v1"]]
     assert got["train_pairs"] == [["a1", "a2"]]
-    assert got["labels"] == {"a1": "--labels w1.labels.parquet", "a2": "--labels embedded",
-                             "v1": "--labels embedded", "t1": "--labels embedded", "t2": "",
-                             "t3": "--labels embedded", "x1": ""}
+    assert got["labels"] == {
+        "a1": "--labels w1.labels.parquet",
+        "a2": "--labels embedded",
+        "v1": "--labels embedded",
+        "t1": "--labels embedded",
+        "t2": "",
+        "t3": "--labels embedded",
+        "x1": "",
+    }
     assert got["label_inputs"]["a1"] == ["w1.labels.parquet"] and got["label_inputs"]["a2"] == []
     core = ["cli.py", "errors.py", "log.py", "io/atomic.py", "io/parquet.py"]  # every step runs these
     assert got["code"] == [str(REPO / "src/fruitpipe" / p) for p in core + ["io/points.py"]]

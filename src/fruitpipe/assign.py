@@ -23,8 +23,9 @@ from scipy.sparse.csgraph import connected_components
 NO_MATCH = -1
 
 
-def greedy_pairs(rows: np.ndarray, cols: np.ndarray, scores: np.ndarray,
-                 n_queries: int) -> tuple[np.ndarray, np.ndarray]:
+def greedy_pairs(
+    rows: np.ndarray, cols: np.ndarray, scores: np.ndarray, n_queries: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Greedy one-to-one choice over candidate pairs, highest score first.
 
     ``cols`` holds a candidate index or ``NO_MATCH``; a ``NO_MATCH`` pair settles its query
@@ -70,8 +71,9 @@ def greedy_assign(scores: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return greedy_pairs(rows, cols - 1, scores.ravel(), n_queries)
 
 
-def hungarian_pairs(rows: np.ndarray, cols: np.ndarray, costs: np.ndarray,
-                    n_queries: int, n_candidates: int) -> np.ndarray:
+def hungarian_pairs(
+    rows: np.ndarray, cols: np.ndarray, costs: np.ndarray, n_queries: int, n_candidates: int
+) -> np.ndarray:
     """Minimum-cost one-to-one assignment over a sparse list of allowed pairs.
 
     The allowed pairs split into connected components (a gate keeps them small); each is
@@ -86,8 +88,7 @@ def hungarian_pairs(rows: np.ndarray, cols: np.ndarray, costs: np.ndarray,
     choice = np.full(n_queries, NO_MATCH, dtype=np.int64)
     if len(rows) == 0:
         return choice
-    graph = coo_matrix((np.ones(len(rows)), (rows, n_queries + cols)),
-                       shape=(n_queries + n_candidates,) * 2)
+    graph = coo_matrix((np.ones(len(rows)), (rows, n_queries + cols)), shape=(n_queries + n_candidates,) * 2)
     _, component = connected_components(graph, directed=False)
     pair_component = component[rows]
     big = (np.abs(costs).sum() + 1.0) * 2.0

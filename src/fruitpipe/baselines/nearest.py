@@ -15,8 +15,9 @@ from fruitpipe.assign import NO_MATCH, greedy_pairs
 from fruitpipe.io.matches import matches_from_choice
 
 
-def nearest_neighbour_assign(previous: np.ndarray, current: np.ndarray,
-                             threshold: float) -> tuple[np.ndarray, np.ndarray]:
+def nearest_neighbour_assign(
+    previous: np.ndarray, current: np.ndarray, threshold: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Per current centre, the index of its previous centre (or ``NO_MATCH``) and the distance.
 
     Only pairs within ``threshold`` are considered (a k-d tree query, never all pairs).
@@ -33,10 +34,15 @@ def nearest_neighbour_assign(previous: np.ndarray, current: np.ndarray,
     return choice, -score
 
 
-def match_nearest(previous_fruits: pd.DataFrame, current_fruits: pd.DataFrame,
-                  threshold: float) -> pd.DataFrame:
+def match_nearest(
+    previous_fruits: pd.DataFrame, current_fruits: pd.DataFrame, threshold: float
+) -> pd.DataFrame:
     """Matches table; probability = 1 - distance / threshold (1 at the same spot, 0 at epsilon)."""
     centres = lambda f: f[["x", "y", "z"]].to_numpy(dtype=np.float64)  # noqa: E731
     choice, distance = nearest_neighbour_assign(centres(previous_fruits), centres(current_fruits), threshold)
-    return matches_from_choice(previous_fruits["fruit_id"].to_numpy(), current_fruits["fruit_id"].to_numpy(),
-                               choice, 1.0 - distance / threshold)
+    return matches_from_choice(
+        previous_fruits["fruit_id"].to_numpy(),
+        current_fruits["fruit_id"].to_numpy(),
+        choice,
+        1.0 - distance / threshold,
+    )

@@ -33,12 +33,12 @@ from fruitpipe.io.matches import matches_from_choice
 class RiccardiParams:
     """Descriptor and matching parameters (config section ``baselines.riccardi``)."""
 
-    radius: float = 0.25       # m, neighbourhood counted in the descriptor
-    n_azimuth: int = 8         # azimuth slices
-    n_elevation: int = 4       # elevation bands of equal solid angle
-    n_shells: int = 2          # radial shells (1 = angular sectors only)
-    gate: float = 0.10         # m, largest centre distance a match may span
-    tie_weight: float = 1e-3   # cost per gate of centre distance, breaks descriptor ties
+    radius: float = 0.25  # m, neighbourhood counted in the descriptor
+    n_azimuth: int = 8  # azimuth slices
+    n_elevation: int = 4  # elevation bands of equal solid angle
+    n_shells: int = 2  # radial shells (1 = angular sectors only)
+    gate: float = 0.10  # m, largest centre distance a match may span
+    tie_weight: float = 1e-3  # cost per gate of centre distance, breaks descriptor ties
 
     def __post_init__(self) -> None:
         for name in ("radius", "gate"):
@@ -71,7 +71,9 @@ def sector_histograms(centres: np.ndarray, params: RiccardiParams) -> np.ndarray
     keep = dist > 0  # a coincident centre has no direction
     owner, offset, dist = owner[keep], offset[keep], dist[keep]
     azimuth = np.arctan2(offset[:, 1], offset[:, 0])  # [-pi, pi]
-    a_bin = np.minimum(((azimuth + np.pi) / (2 * np.pi) * params.n_azimuth).astype(np.int64), params.n_azimuth - 1)
+    a_bin = np.minimum(
+        ((azimuth + np.pi) / (2 * np.pi) * params.n_azimuth).astype(np.int64), params.n_azimuth - 1
+    )
     sin_elev = np.clip(offset[:, 2] / dist, -1.0, 1.0)
     e_bin = np.minimum(((sin_elev + 1.0) / 2.0 * params.n_elevation).astype(np.int64), params.n_elevation - 1)
     s_bin = np.minimum((dist / params.radius * params.n_shells).astype(np.int64), params.n_shells - 1)
@@ -80,8 +82,9 @@ def sector_histograms(centres: np.ndarray, params: RiccardiParams) -> np.ndarray
     return hist
 
 
-def riccardi_assign(previous: np.ndarray, current: np.ndarray,
-                    params: RiccardiParams) -> tuple[np.ndarray, np.ndarray]:
+def riccardi_assign(
+    previous: np.ndarray, current: np.ndarray, params: RiccardiParams
+) -> tuple[np.ndarray, np.ndarray]:
     """Per current centre, the index of its previous centre (or ``NO_MATCH``) and the descriptor distance."""
     previous = np.asarray(previous, dtype=np.float64).reshape(-1, 3)
     current = np.asarray(current, dtype=np.float64).reshape(-1, 3)
@@ -102,10 +105,15 @@ def riccardi_assign(previous: np.ndarray, current: np.ndarray,
     return choice, distance
 
 
-def match_riccardi(previous_fruits: pd.DataFrame, current_fruits: pd.DataFrame,
-                   params: RiccardiParams) -> pd.DataFrame:
+def match_riccardi(
+    previous_fruits: pd.DataFrame, current_fruits: pd.DataFrame, params: RiccardiParams
+) -> pd.DataFrame:
     """Matches table; probability = 1 / (1 + descriptor L1 distance), a monotone score, not calibrated."""
     centres = lambda f: f[["x", "y", "z"]].to_numpy(dtype=np.float64)  # noqa: E731
     choice, distance = riccardi_assign(centres(previous_fruits), centres(current_fruits), params)
-    return matches_from_choice(previous_fruits["fruit_id"].to_numpy(), current_fruits["fruit_id"].to_numpy(),
-                               choice, 1.0 / (1.0 + distance))
+    return matches_from_choice(
+        previous_fruits["fruit_id"].to_numpy(),
+        current_fruits["fruit_id"].to_numpy(),
+        choice,
+        1.0 / (1.0 + distance),
+    )

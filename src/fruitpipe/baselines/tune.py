@@ -39,8 +39,13 @@ def pooled_mf1(pairs: list[FruitPair], threshold: float) -> float:
     for previous, current in pairs:
         matches = match_nearest(previous, current, threshold)
         current_ids = current["fruit_id"].to_numpy(dtype=np.int64)
-        gt, pred = pair_labels(previous["fruit_id"].to_numpy(dtype=np.int64), current_ids,
-                               chosen_previous(current_ids, matches), np.zeros(0, np.int64), "reference")
+        gt, pred = pair_labels(
+            previous["fruit_id"].to_numpy(dtype=np.int64),
+            current_ids,
+            chosen_previous(current_ids, matches),
+            np.zeros(0, np.int64),
+            "reference",
+        )
         for key, value in reid_counts(gt, pred).items():
             total[key] += value
     return reid_scores(total)["mF1"]
@@ -56,8 +61,9 @@ def study_digest(pairs: list[FruitPair], low: float, high: float, seed: int) -> 
     return h.hexdigest()[:16]
 
 
-def tune_threshold(pairs: list[FruitPair], storage: Path, *, low: float, high: float,
-                   n_trials: int, seed: int) -> TuneResult:
+def tune_threshold(
+    pairs: list[FruitPair], storage: Path, *, low: float, high: float, n_trials: int, seed: int
+) -> TuneResult:
     """Search epsilon in [low, high] (log scale) with Optuna's TPE sampler; reuse stored trials."""
     import optuna
 
@@ -66,13 +72,18 @@ def tune_threshold(pairs: list[FruitPair], storage: Path, *, low: float, high: f
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     storage.parent.mkdir(parents=True, exist_ok=True)
     name = f"nn-threshold-{study_digest(pairs, low, high, seed)}"
-    study = optuna.create_study(study_name=name, storage=f"sqlite:///{storage}", direction="maximize",
-                                sampler=optuna.samplers.TPESampler(seed=seed), load_if_exists=True)
+    study = optuna.create_study(
+        study_name=name,
+        storage=f"sqlite:///{storage}",
+        direction="maximize",
+        sampler=optuna.samplers.TPESampler(seed=seed),
+        load_if_exists=True,
+    )
     done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     remaining = max(0, n_trials - len(done))
     log.info("study %s: %d stored trials, running %d more", name, len(done), remaining)
 
-    def objective(trial: "optuna.Trial") -> float:
+    def objective(trial: optuna.Trial) -> float:
         return pooled_mf1(pairs, trial.suggest_float("threshold", low, high, log=True))
 
     if remaining:
@@ -81,6 +92,11 @@ def tune_threshold(pairs: list[FruitPair], storage: Path, *, low: float, high: f
     best = max(t.value for t in done)
     tied = sorted(t.params["threshold"] for t in done if t.value >= best - 1e-12)
     threshold = float(np.median(tied))
-    log.info("nearest-neighbour threshold %.4f m (mF1 %.4f, %d of %d trials tie for best)",
-             threshold, best, len(tied), len(done))
+    log.info(
+        "nearest-neighbour threshold %.4f m (mF1 %.4f, %d of %d trials tie for best)",
+        threshold,
+        best,
+        len(tied),
+        len(done),
+    )
     return TuneResult(threshold=threshold, mF1=float(best), n_trials=len(done), study_name=name)

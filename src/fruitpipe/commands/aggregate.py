@@ -10,6 +10,10 @@ level ``GT``).
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 NAME = "aggregate-reid"
 HELP = "gather per-level re-identification CSVs into one table with pooled and averaged rows"
@@ -46,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def summarise(rows: "pd.DataFrame") -> "pd.DataFrame":
+def summarise(rows: pd.DataFrame) -> pd.DataFrame:
     """Per-pair rows + pooled ``all``-session rows + ``avg``-level rows, in a stable order."""
     import pandas as pd
 
@@ -56,15 +60,28 @@ def summarise(rows: "pd.DataFrame") -> "pd.DataFrame":
     for keys, group in rows.groupby(["method", "instances", "level", "protocol"], sort=False):
         counts = {c: int(group[c].sum()) for c in COUNT_COLUMNS}
         scores = {k: 100.0 * v for k, v in reid_scores(counts).items()}
-        pooled.append({**dict(zip(["method", "instances", "level", "protocol"], keys)), "session": "all",
-                       "iou_mode": _one(group["iou_mode"]), **counts, **scores})
+        pooled.append(
+            {
+                **dict(zip(["method", "instances", "level", "protocol"], keys)),
+                "session": "all",
+                "iou_mode": _one(group["iou_mode"]),
+                **counts,
+                **scores,
+            }
+        )
     with_pooled = pd.concat([rows, pd.DataFrame(pooled, columns=ROW_COLUMNS)], ignore_index=True)
     levels = with_pooled[with_pooled["level"] != "GT"]
     averaged = []
     for keys, group in levels.groupby(["method", "instances", "session", "protocol"], sort=False):
         values = {c: float(group[c].mean()) for c in COUNT_COLUMNS + SCORE_COLUMNS}
-        averaged.append({**dict(zip(["method", "instances", "session", "protocol"], keys)), "level": "avg",
-                         "iou_mode": _one(group["iou_mode"]), **values})
+        averaged.append(
+            {
+                **dict(zip(["method", "instances", "session", "protocol"], keys)),
+                "level": "avg",
+                "iou_mode": _one(group["iou_mode"]),
+                **values,
+            }
+        )
     parts = [with_pooled] + ([pd.DataFrame(averaged, columns=ROW_COLUMNS)] if averaged else [])
     table = pd.concat(parts, ignore_index=True)
     numeric = COUNT_COLUMNS + SCORE_COLUMNS
@@ -76,7 +93,7 @@ def summarise(rows: "pd.DataFrame") -> "pd.DataFrame":
     return table[ROW_COLUMNS].reset_index(drop=True)
 
 
-def _one(values: "pd.Series") -> str:
+def _one(values: pd.Series) -> str:
     unique = list(dict.fromkeys(values))
     return unique[0] if len(unique) == 1 else "mixed"
 

@@ -16,7 +16,9 @@ HELP = "learned fruit descriptors of a session (results/descriptors/{instances}/
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--points", required=True, help="the session's point table")
-    parser.add_argument("--fruits", required=True, help="the session's fruit table (ground truth or predicted)")
+    parser.add_argument(
+        "--fruits", required=True, help="the session's fruit table (ground truth or predicted)"
+    )
     parser.add_argument("--model", required=True, help="trained model (results/models/matcher.pt)")
     parser.add_argument("--out", required=True, help="descriptor table to write")
     parser.add_argument("--seed", type=int, default=0, help="seed of the support subsampling (default 0)")
@@ -46,8 +48,18 @@ def run(args: argparse.Namespace) -> int:
     centres = fruits[["x", "y", "z"]].to_numpy(dtype=np.float64)
     with timed(f"descriptors of {len(fruits)} fruit"):
         desc = describe(model, points.xyz, points.rgb, centres, args.seed, args.chunk)
-    table = DescriptorTable(fruits["fruit_id"].to_numpy(dtype=np.uint32), centres, fruit_summary(fruits), desc)
-    write_descriptors(args.out, table, {"points": args.points, "fruits": args.fruits, "model": args.model,
-                                        **{f"support_{k}": v for k, v in model.support.to_dict().items()}})
+    table = DescriptorTable(
+        fruits["fruit_id"].to_numpy(dtype=np.uint32), centres, fruit_summary(fruits), desc
+    )
+    write_descriptors(
+        args.out,
+        table,
+        {
+            "points": args.points,
+            "fruits": args.fruits,
+            "model": args.model,
+            **{f"support_{k}": v for k, v in model.support.to_dict().items()},
+        },
+    )
     log.info("%d descriptors written to %s", len(table), args.out)
     return 0

@@ -10,24 +10,44 @@ labels, or ``sphere`` from centres and radii). Writes one row per protocol
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from fruitpipe.metrics.association import IouPairs
 
 NAME = "evaluate-reid"
 HELP = "score one session pair's matches at one level (GT or an IoU threshold)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--method", required=True, help="matcher name, written to the table (nn, riccardi, ...)")
-    parser.add_argument("--instances", required=True, help="instances source: ground_truth or a segmenter's name")
+    parser.add_argument(
+        "--method", required=True, help="matcher name, written to the table (nn, riccardi, ...)"
+    )
+    parser.add_argument(
+        "--instances", required=True, help="instances source: ground_truth or a segmenter's name"
+    )
     parser.add_argument("--session", required=True, help="current session id")
     parser.add_argument("--level", required=True, help="GT, or an IoU threshold in (0, 1) such as 0.10")
-    parser.add_argument("--previous-fruits", required=True, help="previous session's ground-truth fruit table")
+    parser.add_argument(
+        "--previous-fruits", required=True, help="previous session's ground-truth fruit table"
+    )
     parser.add_argument("--current-fruits", required=True, help="current session's ground-truth fruit table")
     parser.add_argument("--matches", required=True, help="matches table of the current session")
-    parser.add_argument("--predicted-fruits", help="current session's predicted fruit table (levels other than GT)")
+    parser.add_argument(
+        "--predicted-fruits", help="current session's predicted fruit table (levels other than GT)"
+    )
     parser.add_argument("--points", help="current session's labelled point table (iou-mode points)")
-    parser.add_argument("--predicted-instances", help="current session's per-point predictions (iou-mode points)")
-    parser.add_argument("--iou-mode", choices=("points", "sphere"), default="points",
-                        help="IoU of a predicted and a ground-truth fruit (default points)")
+    parser.add_argument(
+        "--predicted-instances", help="current session's per-point predictions (iou-mode points)"
+    )
+    parser.add_argument(
+        "--iou-mode",
+        choices=("points", "sphere"),
+        default="points",
+        help="IoU of a predicted and a ground-truth fruit (default points)",
+    )
     parser.add_argument("--out", required=True, help="CSV to write")
 
 
@@ -64,31 +84,55 @@ def run(args: argparse.Namespace) -> int:
     chosen = matches["previous_fruit_id"].dropna().to_numpy(np.int64)
     unknown = np.setdiff1d(chosen, previous_ids)
     if len(unknown):
-        raise input_error(args.matches, f"matches {len(unknown)} previous fruit not in {args.previous_fruits} "
-                                        f"(e.g. {unknown[0]})")
-    keys = {"method": args.method, "instances": args.instances, "level": args.level, "session": args.session,
-            "iou_mode": "none" if tau is None else args.iou_mode}
+        raise input_error(
+            args.matches,
+            f"matches {len(unknown)} previous fruit not in {args.previous_fruits} (e.g. {unknown[0]})",
+        )
+    keys = {
+        "method": args.method,
+        "instances": args.instances,
+        "level": args.level,
+        "session": args.session,
+        "iou_mode": "none" if tau is None else args.iou_mode,
+    }
     try:
         if tau is None:
-            rows = evaluate_ground_truth(keys, previous_ids, current_gt["fruit_id"].to_numpy(np.int64), matches)
+            rows = evaluate_ground_truth(
+                keys, previous_ids, current_gt["fruit_id"].to_numpy(np.int64), matches
+            )
         else:
             if args.predicted_fruits is None:
                 raise FruitpipeError(f"level {args.level} needs --predicted-fruits")
             predicted = read_fruits(args.predicted_fruits)
             iou = _iou(args, current_gt, predicted)
-            rows = evaluate_predicted(keys, previous_ids, current_gt["fruit_id"].to_numpy(np.int64),
-                                      predicted["fruit_id"].to_numpy(np.int64), iou, tau, matches)
+            rows = evaluate_predicted(
+                keys,
+                previous_ids,
+                current_gt["fruit_id"].to_numpy(np.int64),
+                predicted["fruit_id"].to_numpy(np.int64),
+                iou,
+                tau,
+                matches,
+            )
     except ValueError as exc:
         raise input_error(args.matches, str(exc)) from exc
     with atomic_path(args.out) as tmp:
         rows.to_csv(tmp, index=False, float_format="%.6g")
     ref = rows.iloc[0]
-    log.info("%s %s %s level %s: mF1 %.2f (F1p %.2f, F1n %.2f)", args.method, args.instances, args.session,
-             args.level, ref["mF1"], ref["F1p"], ref["F1n"])
+    log.info(
+        "%s %s %s level %s: mF1 %.2f (F1p %.2f, F1n %.2f)",
+        args.method,
+        args.instances,
+        args.session,
+        args.level,
+        ref["mF1"],
+        ref["F1p"],
+        ref["F1n"],
+    )
     return 0
 
 
-def _iou(args: argparse.Namespace, current_gt: "pd.DataFrame", predicted: "pd.DataFrame") -> "IouPairs":
+def _iou(args: argparse.Namespace, current_gt: pd.DataFrame, predicted: pd.DataFrame) -> IouPairs:
     """(gt index, prediction index, IoU) of the overlapping pairs, by the chosen mode."""
     from fruitpipe.io.points import read_points
     from fruitpipe.metrics.association import session_iou_pairs

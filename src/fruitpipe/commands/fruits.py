@@ -9,8 +9,12 @@ HELP = "ground-truth fruit table (centre, radius, colour per fruit) from a label
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("points", help="point table (results/points/{session}.parquet) with an instance column")
-    parser.add_argument("--out", required=True, help="fruit table to write (results/fruits/ground_truth/{session}.parquet)")
+    parser.add_argument(
+        "points", help="point table (results/points/{session}.parquet) with an instance column"
+    )
+    parser.add_argument(
+        "--out", required=True, help="fruit table to write (results/fruits/ground_truth/{session}.parquet)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -14,15 +14,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--date", nargs="+", required=True, help="ISO date per session")
     parser.add_argument("--fruits", nargs="+", type=Path, required=True, help="fruit table per session")
     parser.add_argument("--points", nargs="+", type=Path, required=True, help="point table per session")
-    parser.add_argument("--instances", nargs="+", type=Path,
-                        help="per-point predictions per session (omit for ground truth)")
-    parser.add_argument("--links", nargs="*", type=Path, default=[],
-                        help="matches table per session after the first (in date order)")
+    parser.add_argument(
+        "--instances", nargs="+", type=Path, help="per-point predictions per session (omit for ground truth)"
+    )
+    parser.add_argument(
+        "--links",
+        nargs="*",
+        type=Path,
+        default=[],
+        help="matches table per session after the first (in date order)",
+    )
     parser.add_argument("--method", required=True, help="matcher that made the links")
-    parser.add_argument("--instances-name", required=True, help="instances source (ground_truth or a segmenter)")
+    parser.add_argument(
+        "--instances-name", required=True, help="instances source (ground_truth or a segmenter)"
+    )
     parser.add_argument("--max-gap", type=int, default=1, help="sessions a fruit may be missed (default 1)")
-    parser.add_argument("--gap-distance", type=float, default=0.03,
-                        help="metres a re-found fruit may lie from its track's last centre (default 0.03)")
+    parser.add_argument(
+        "--gap-distance",
+        type=float,
+        default=0.03,
+        help="metres a re-found fruit may lie from its track's last centre (default 0.03)",
+    )
     parser.add_argument("--out-dir", type=Path, required=True)
 
 
@@ -34,18 +46,33 @@ def run(args: argparse.Namespace) -> int:
 
     n = len(args.session)
     instances = args.instances or [None] * n
-    for name, values in (("--date", args.date), ("--fruits", args.fruits), ("--points", args.points),
-                         ("--instances", instances)):
+    for name, values in (
+        ("--date", args.date),
+        ("--fruits", args.fruits),
+        ("--points", args.points),
+        ("--instances", instances),
+    ):
         if len(values) != n:
             raise FruitpipeError(f"{name} needs one value per session ({n}), got {len(values)}")
     if len(args.links) != n - 1:
-        raise FruitpipeError(f"--links needs one matches table per session after the first ({n - 1}), "
-                             f"got {len(args.links)}")
+        raise FruitpipeError(
+            f"--links needs one matches table per session after the first ({n - 1}), got {len(args.links)}"
+        )
     order = sorted(range(n), key=lambda i: args.date[i])
     links = {args.session[i]: path for i, path in zip(order[1:], args.links)}
-    files = [SessionFiles(args.session[i], args.date[i], args.fruits[i], args.points[i], instances[i],
-                          links.get(args.session[i])) for i in range(n)]
+    files = [
+        SessionFiles(
+            args.session[i],
+            args.date[i],
+            args.fruits[i],
+            args.points[i],
+            instances[i],
+            links.get(args.session[i]),
+        )
+        for i in range(n)
+    ]
     with timed(f"growth tables for {n} sessions"):
-        write_growth(files, args.out_dir, args.method, args.instances_name,
-                     GapRule(args.max_gap, args.gap_distance))
+        write_growth(
+            files, args.out_dir, args.method, args.instances_name, GapRule(args.max_gap, args.gap_distance)
+        )
     return 0

@@ -10,10 +10,14 @@ HELP = "read an E57/PLY/LAS/LAZ scan (and its labels) into a Parquet point table
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scan", metavar="SCAN", help="scan file: .e57, .ply, .las or .laz")
-    parser.add_argument("--labels", default=None, metavar="embedded|PATH",
-                        help="'embedded' (the file's per-point 'instance' field) or a sidecar .parquet "
-                             "with one 'instance' column, one row per point in file order; "
-                             "omitted or empty: no labels")
+    parser.add_argument(
+        "--labels",
+        default=None,
+        metavar="embedded|PATH",
+        help="'embedded' (the file's per-point 'instance' field) or a sidecar .parquet "
+        "with one 'instance' column, one row per point in file order; "
+        "omitted or empty: no labels",
+    )
     parser.add_argument("--out", required=True, metavar="OUT.parquet", help="point table to write")
 
 
@@ -27,9 +31,19 @@ def run(args: argparse.Namespace) -> int:
         table = read_scan(args.scan, labels)
     meta = table.metadata
     columns = ["x", "y", "z", "red", "green", "blue"]
-    columns += [name for name, arr in (("intensity", table.intensity), ("instance", table.instance)) if arr is not None]
-    log.info("%s: %s, %s points kept, %s dropped as invalid; columns %s",
-             args.scan, meta["format"], meta["point_count"], meta["dropped_invalid"], ", ".join(columns))
+    columns += [
+        name
+        for name, arr in (("intensity", table.intensity), ("instance", table.instance))
+        if arr is not None
+    ]
+    log.info(
+        "%s: %s, %s points kept, %s dropped as invalid; columns %s",
+        args.scan,
+        meta["format"],
+        meta["point_count"],
+        meta["dropped_invalid"],
+        ", ".join(columns),
+    )
     with timed(f"write {args.out}"):
         write_points(args.out, table)
     return 0

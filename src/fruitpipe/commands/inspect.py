@@ -11,8 +11,9 @@ HELP = "write results/inspect/{session}.laz with extra dimensions semantic, inst
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--points", type=Path, required=True, help="the session's point table")
-    parser.add_argument("--instances", type=Path,
-                        help="per-point predictions (omit to use the points' ground-truth labels)")
+    parser.add_argument(
+        "--instances", type=Path, help="per-point predictions (omit to use the points' ground-truth labels)"
+    )
     parser.add_argument("--tracks", type=Path, required=True, help="results/growth/fruits.csv")
     parser.add_argument("--session", required=True, help="session id (rows of --tracks to use)")
     parser.add_argument("--out", type=Path, required=True, help="output .laz")
@@ -39,8 +40,9 @@ def run(args: argparse.Namespace) -> int:
             predicted, _ = read_instances(args.instances, len(points))
             instance = predicted.astype(np.int64)
             semantic = (instance > 0).astype(np.uint8)
-        tracks = read_csv_table(args.tracks, ["session", "fruit_id", "track_id"], "growth fruits table",
-                                text=("session",))
+        tracks = read_csv_table(
+            args.tracks, ["session", "fruit_id", "track_id"], "growth fruits table", text=("session",)
+        )
         mine = tracks[tracks["session"].astype(str) == args.session]
         lookup = dict(zip(mine["fruit_id"].astype(np.int64), mine["track_id"].astype(np.int64)))
         ids, inverse = np.unique(instance, return_inverse=True)

@@ -10,6 +10,11 @@ figure saying so.
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import numpy as np
+    import pandas as pd
 from pathlib import Path
 
 NAME = "plot"
@@ -34,7 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     seg = figures.add_parser("segmentation", help="panoptic quality per session and segmenter")
     seg.add_argument("--metrics", type=Path, required=True, help="results/segmentation_metrics.csv")
-    seg.add_argument("--sessions", nargs="*", default=[], help="session order on the x axis (default: file order)")
+    seg.add_argument(
+        "--sessions", nargs="*", default=[], help="session order on the x axis (default: file order)"
+    )
     seg.add_argument("--out", type=Path, required=True, help="PNG to write")
     seg.set_defaults(draw=_segmentation)
 
@@ -51,20 +58,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     weekly.set_defaults(draw=_weekly)
 
     matches = figures.add_parser("matches", help="top-down picture of one session pair's match decisions")
-    matches.add_argument("--previous-fruits", type=Path, required=True, help="previous session's ground-truth fruit")
-    matches.add_argument("--current-fruits", type=Path, required=True, help="current session's fruit (matched side)")
+    matches.add_argument(
+        "--previous-fruits", type=Path, required=True, help="previous session's ground-truth fruit"
+    )
+    matches.add_argument(
+        "--current-fruits", type=Path, required=True, help="current session's fruit (matched side)"
+    )
     matches.add_argument("--matches", type=Path, required=True, help="the matches table of the pair")
     matches.add_argument("--method", required=True, help="matcher name (title)")
     matches.add_argument("--instances", required=True, help="ground_truth or a segmenter's name")
     matches.add_argument("--session", required=True, help="current session id (title)")
     matches.add_argument("--previous-session", required=True, help="previous session id (title)")
     matches.add_argument("--points", type=Path, help="current session's point table (context, and point IoU)")
-    matches.add_argument("--gt-fruits", type=Path, help="current session's ground-truth fruit (predicted instances)")
+    matches.add_argument(
+        "--gt-fruits", type=Path, help="current session's ground-truth fruit (predicted instances)"
+    )
     matches.add_argument("--predicted-instances", type=Path, help="per-point predictions (iou-mode points)")
     matches.add_argument("--iou-mode", choices=("points", "sphere"), default="points")
-    matches.add_argument("--level", type=float, default=0.10, help="IoU tying predicted fruit to ground truth")
-    matches.add_argument("--section-start", type=float, help="x (m) where the drawn section starts (default: row start)")
-    matches.add_argument("--section-length", type=float, default=1.0, help="section length (m); 0 = whole row")
+    matches.add_argument(
+        "--level", type=float, default=0.10, help="IoU tying predicted fruit to ground truth"
+    )
+    matches.add_argument(
+        "--section-start", type=float, help="x (m) where the drawn section starts (default: row start)"
+    )
+    matches.add_argument(
+        "--section-length", type=float, default=1.0, help="section length (m); 0 = whole row"
+    )
     matches.add_argument("--max-points", type=int, default=150_000, help="scan points drawn at most")
     matches.add_argument("--out", type=Path, required=True, help="PNG to write")
     matches.set_defaults(draw=_matches)
@@ -150,7 +169,9 @@ def _matches(args: argparse.Namespace) -> None:
     previous_ids = previous["fruit_id"].to_numpy(np.int64)
     unknown = np.setdiff1d(matches["previous_fruit_id"].dropna().to_numpy(np.int64), previous_ids)
     if len(unknown):
-        raise input_error(args.matches, f"matches {len(unknown)} fruit not in {args.previous_fruits} (e.g. {unknown[0]})")
+        raise input_error(
+            args.matches, f"matches {len(unknown)} fruit not in {args.previous_fruits} (e.g. {unknown[0]})"
+        )
     points = read_points(args.points) if args.points else None
     if args.instances == "ground_truth":
         truth = current["fruit_id"].to_numpy(np.int64)
@@ -162,13 +183,23 @@ def _matches(args: argparse.Namespace) -> None:
         decided = decisions(previous_ids, current, truth, matches)
     except ValueError as exc:
         raise input_error(args.matches, str(exc)) from exc
-    title = (f"{args.session} matched to {args.previous_session}: {args.method} on {args.instances} fruit"
-             + ("" if args.instances == "ground_truth" else f" (tied to ground truth at IoU > {args.level:g})"))
-    plot_matches(previous, current, decided, args.out, title, Section(args.section_start, args.section_length),
-                 None if points is None else points.xyz, None if points is None else points.rgb, args.max_points)
+    title = f"{args.session} matched to {args.previous_session}: {args.method} on {args.instances} fruit" + (
+        "" if args.instances == "ground_truth" else f" (tied to ground truth at IoU > {args.level:g})"
+    )
+    plot_matches(
+        previous,
+        current,
+        decided,
+        args.out,
+        title,
+        Section(args.section_start, args.section_length),
+        None if points is None else points.xyz,
+        None if points is None else points.rgb,
+        args.max_points,
+    )
 
 
-def _tie(args: argparse.Namespace, gt: "pd.DataFrame", predicted: "pd.DataFrame", points: object) -> "np.ndarray":
+def _tie(args: argparse.Namespace, gt: pd.DataFrame, predicted: pd.DataFrame, points: object) -> np.ndarray:
     """The ground-truth id each predicted fruit stands for at ``args.level`` (0 = none)."""
     import numpy as np
 

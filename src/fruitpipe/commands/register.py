@@ -22,34 +22,71 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     defaults = RegistrationSettings()
     parser.add_argument("points", type=Path, help="the session's point table (scanner frame)")
-    parser.add_argument("--transform", default="icp",
-                        help="'icp', 'none', or a 4x4 matrix file (.txt, .npy, .json) (default: icp)")
-    parser.add_argument("--reference", type=Path,
-                        help="the reference session's point table (row frame); needed by icp except "
-                             "for the reference session itself")
+    parser.add_argument(
+        "--transform",
+        default="icp",
+        help="'icp', 'none', or a 4x4 matrix file (.txt, .npy, .json) (default: icp)",
+    )
+    parser.add_argument(
+        "--reference",
+        type=Path,
+        help="the reference session's point table (row frame); needed by icp except "
+        "for the reference session itself",
+    )
     parser.add_argument("--out-points", type=Path, required=True, help="aligned point table to write")
     parser.add_argument("--out-json", type=Path, required=True, help="registration report to write")
     parser.add_argument("--session", help="session name for messages and the report (default: file stem)")
     parser.add_argument("--reference-session", help="reference session name (default: its file stem)")
-    parser.add_argument("--fruits", type=Path, action="append", default=[],
-                        help="fruit table of this session whose spheres are not static (repeatable)")
-    parser.add_argument("--reference-fruits", type=Path, action="append", default=[],
-                        help="fruit table of the reference session (repeatable)")
+    parser.add_argument(
+        "--fruits",
+        type=Path,
+        action="append",
+        default=[],
+        help="fruit table of this session whose spheres are not static (repeatable)",
+    )
+    parser.add_argument(
+        "--reference-fruits",
+        type=Path,
+        action="append",
+        default=[],
+        help="fruit table of the reference session (repeatable)",
+    )
     parser.add_argument("--voxel-size", type=float, default=defaults.voxel_size, help="finest ICP voxel (m)")
-    parser.add_argument("--coarse-voxel-size", type=float, default=defaults.coarse_voxel_size,
-                        help="FPFH/RANSAC voxel and first ICP scale (m)")
-    parser.add_argument("--fruit-clearance", type=float, default=defaults.fruit_clearance,
-                        help="static points are at least this far from fruit (m)")
-    parser.add_argument("--coarse", choices=COARSE_MODES, default=defaults.coarse,
-                        help="FPFH + RANSAC coarse alignment: auto = when ICP from the given pose "
-                             "moves it by more than the coarse voxel")
+    parser.add_argument(
+        "--coarse-voxel-size",
+        type=float,
+        default=defaults.coarse_voxel_size,
+        help="FPFH/RANSAC voxel and first ICP scale (m)",
+    )
+    parser.add_argument(
+        "--fruit-clearance",
+        type=float,
+        default=defaults.fruit_clearance,
+        help="static points are at least this far from fruit (m)",
+    )
+    parser.add_argument(
+        "--coarse",
+        choices=COARSE_MODES,
+        default=defaults.coarse,
+        help="FPFH + RANSAC coarse alignment: auto = when ICP from the given pose "
+        "moves it by more than the coarse voxel",
+    )
     parser.add_argument("--method", choices=ICP_METHODS, default=defaults.method, help="ICP variant")
-    parser.add_argument("--max-correspondence", type=float, default=defaults.max_correspondence,
-                        help="distance for the reported fitness and inlier RMSE (m)")
-    parser.add_argument("--min-fitness", type=float, default=defaults.min_fitness,
-                        help="fail when the fitness is below this")
-    parser.add_argument("--max-rmse", type=float, default=defaults.max_rmse,
-                        help="fail when the inlier RMSE is above this (m)")
+    parser.add_argument(
+        "--max-correspondence",
+        type=float,
+        default=defaults.max_correspondence,
+        help="distance for the reported fitness and inlier RMSE (m)",
+    )
+    parser.add_argument(
+        "--min-fitness", type=float, default=defaults.min_fitness, help="fail when the fitness is below this"
+    )
+    parser.add_argument(
+        "--max-rmse",
+        type=float,
+        default=defaults.max_rmse,
+        help="fail when the inlier RMSE is above this (m)",
+    )
     parser.add_argument("--ransac-iterations", type=int, default=defaults.ransac_iterations)
     parser.add_argument("--ransac-confidence", type=float, default=defaults.ransac_confidence)
     parser.add_argument("--icp-iterations", type=int, default=defaults.icp_iterations, help="per ICP scale")
@@ -59,8 +96,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from fruitpipe.geometry.register import (RegistrationSettings, apply_transform, check_quality,
-                                             estimate_transform, read_transform)
+    from fruitpipe.geometry.register import (
+        RegistrationSettings,
+        apply_transform,
+        check_quality,
+        estimate_transform,
+        read_transform,
+    )
     from fruitpipe.io.atomic import atomic_path
     from fruitpipe.io.fruits import read_fruits
     from fruitpipe.io.points import read_points, write_points
@@ -71,22 +113,42 @@ def run(args: argparse.Namespace) -> int:
     report: dict = {"session": session, "transform": str(args.transform), "reference": None}
     if args.transform == "icp" and args.reference is not None:
         settings = RegistrationSettings(
-            voxel_size=args.voxel_size, coarse_voxel_size=args.coarse_voxel_size,
-            fruit_clearance=args.fruit_clearance, coarse=args.coarse,
-            method=args.method, max_correspondence=args.max_correspondence, min_fitness=args.min_fitness,
-            max_rmse=args.max_rmse, ransac_iterations=args.ransac_iterations,
-            ransac_confidence=args.ransac_confidence, icp_iterations=args.icp_iterations, seed=args.seed)
+            voxel_size=args.voxel_size,
+            coarse_voxel_size=args.coarse_voxel_size,
+            fruit_clearance=args.fruit_clearance,
+            coarse=args.coarse,
+            method=args.method,
+            max_correspondence=args.max_correspondence,
+            min_fitness=args.min_fitness,
+            max_rmse=args.max_rmse,
+            ransac_iterations=args.ransac_iterations,
+            ransac_confidence=args.ransac_confidence,
+            icp_iterations=args.icp_iterations,
+            seed=args.seed,
+        )
         reference_name = args.reference_session or args.reference.stem
         reference = read_points(args.reference)
-        with timed(f"registering {session} ({len(table)} points) onto {reference_name} ({len(reference)} points)"):
-            result = estimate_transform(table, reference, settings,
-                                        [read_fruits(p) for p in args.fruits],
-                                        [read_fruits(p) for p in args.reference_fruits])
+        with timed(
+            f"registering {session} ({len(table)} points) onto {reference_name} ({len(reference)} points)"
+        ):
+            result = estimate_transform(
+                table,
+                reference,
+                settings,
+                [read_fruits(p) for p in args.fruits],
+                [read_fruits(p) for p in args.reference_fruits],
+            )
         check_quality(result, settings, session, reference_name)
         matrix = result.matrix
         report.update(method="icp", reference=reference_name, **result.to_dict())
-        log.info("%s: fitness %.3f, inlier RMSE %.2f mm, rotation %.3f deg, translation %.4f m",
-                 session, result.fitness, result.inlier_rmse * 1000, report["rotation_deg"], report["translation_m"])
+        log.info(
+            "%s: fitness %.3f, inlier RMSE %.2f mm, rotation %.3f deg, translation %.4f m",
+            session,
+            result.fitness,
+            result.inlier_rmse * 1000,
+            report["rotation_deg"],
+            report["translation_m"],
+        )
     elif args.transform in ("icp", "none", ""):
         matrix = np.eye(4)
         report.update(method="reference" if args.transform == "icp" else "identity", matrix=matrix.tolist())
@@ -106,4 +168,8 @@ def run(args: argparse.Namespace) -> int:
 
 def report_text(report: dict) -> str:
     """JSON with one key per line, so the matrix reads as one line of four rows."""
-    return "{\n" + ",\n".join(f"  {json.dumps(key)}: {json.dumps(value)}" for key, value in report.items()) + "\n}\n"
+    return (
+        "{\n"
+        + ",\n".join(f"  {json.dumps(key)}: {json.dumps(value)}" for key, value in report.items())
+        + "\n}\n"
+    )

@@ -16,6 +16,7 @@ import dataclasses
 NAME = "reid"
 HELP = "learned re-identification: 'reid train' trains the matcher, 'reid match' links a session pair"
 
+
 def _settings_classes():
     """Settings group -> dataclass; every field becomes the flag --GROUP-FIELD."""
     from fruitpipe.reid.settings import Augmentation, MatcherConfig, SupportConfig, TrainConfig
@@ -35,10 +36,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
     train = sub.add_parser("train", help="train encoder + matcher on labelled session pairs")
     for side in ("previous", "current"):
-        train.add_argument(f"--{side}-points", nargs="+", required=True,
-                           help=f"{side} session's point table, one per training pair")
-        train.add_argument(f"--{side}-fruits", nargs="+", required=True,
-                           help=f"{side} session's ground-truth fruit table, one per training pair")
+        train.add_argument(
+            f"--{side}-points",
+            nargs="+",
+            required=True,
+            help=f"{side} session's point table, one per training pair",
+        )
+        train.add_argument(
+            f"--{side}-fruits",
+            nargs="+",
+            required=True,
+            help=f"{side} session's ground-truth fruit table, one per training pair",
+        )
     train.add_argument("--out", required=True, help="model file to write (results/models/matcher.pt)")
     train.add_argument("--summary", help="JSON file with the validation figures of the run")
     train.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
@@ -50,8 +59,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
             default = f.default if f.default is not dataclasses.MISSING else None
             flag = f"--{group}-{f.name.replace('_', '-')}"
             kind = float if f.name == "no_match_weight" else _flag_type(default)
-            options.add_argument(flag, dest=f"{group}__{f.name}", type=kind, default=None, metavar="VALUE",
-                                 help=f"(default {default})")
+            options.add_argument(
+                flag,
+                dest=f"{group}__{f.name}",
+                type=kind,
+                default=None,
+                metavar="VALUE",
+                help=f"(default {default})",
+            )
 
     match = sub.add_parser("match", help="match a session to the previous one with the trained matcher")
     match.add_argument("--model", required=True, help="trained model (results/models/matcher.pt)")
@@ -76,8 +91,11 @@ def _settings(args: argparse.Namespace):
 
     built = {}
     for group, cls in _settings_classes().items():
-        given = {f.name: getattr(args, f"{group}__{f.name}") for f in dataclasses.fields(cls)
-                 if f.name != "augment" and getattr(args, f"{group}__{f.name}", None) is not None}
+        given = {
+            f.name: getattr(args, f"{group}__{f.name}")
+            for f in dataclasses.fields(cls)
+            if f.name != "augment" and getattr(args, f"{group}__{f.name}", None) is not None
+        }
         built[group] = cls(**given)
     train = dataclasses.replace(built["train"], augment=built["augment"])
     support, matcher = built["support"], built["matcher"]
@@ -103,7 +121,9 @@ def _load_session(points_path: str, fruits_path: str, support, seed: int):
     fruits = read_fruits(fruits_path)
     centres = fruits[["x", "y", "z"]].to_numpy(dtype=np.float64)
     supports = extract_supports(points.xyz, points.rgb, centres, support.radius, support.max_points, seed)
-    return SessionFruits(fruits["fruit_id"].to_numpy(dtype=np.int64), centres, supports, fruit_summary(fruits))
+    return SessionFruits(
+        fruits["fruit_id"].to_numpy(dtype=np.int64), centres, supports, fruit_summary(fruits)
+    )
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -118,24 +138,39 @@ def _train(args: argparse.Namespace) -> int:
 
     lists = [args.previous_points, args.previous_fruits, args.current_points, args.current_fruits]
     if len({len(x) for x in lists}) != 1:
-        raise FruitpipeError("give one --previous-points, --previous-fruits, --current-points and "
-                             "--current-fruits entry per training pair")
+        raise FruitpipeError(
+            "give one --previous-points, --previous-fruits, --current-points and "
+            "--current-fruits entry per training pair"
+        )
     support, matcher, train = _settings(args)
     with timed("support clouds of the training pairs"):
-        pairs = [Pair(_load_session(pp, pf, support, train.seed), _load_session(cp, cf, support, train.seed))
-                 for pp, pf, cp, cf in zip(*lists)]
+        pairs = [
+            Pair(_load_session(pp, pf, support, train.seed), _load_session(cp, cf, support, train.seed))
+            for pp, pf, cp, cf in zip(*lists)
+        ]
     with timed(f"training the matcher for {train.steps} steps"):
         try:
             model, info = train_model(pairs, support, matcher, train)
         except ValueError as exc:
             raise FruitpipeError(str(exc)) from exc
-    info["pairs"] = [{"previous": pf, "current": cf} for pf, cf in zip(args.previous_fruits, args.current_fruits)]
+    info["pairs"] = [
+        {"previous": pf, "current": cf} for pf, cf in zip(args.previous_fruits, args.current_fruits)
+    ]
     save_model(args.out, model, info)
-    log.info("best validation mF1 %.3f at step %d (untrained %.3f); model written to %s",
-             info["best_val_mF1"], info["best_step"], info["initial_val_mF1"], args.out)
+    log.info(
+        "best validation mF1 %.3f at step %d (untrained %.3f); model written to %s",
+        info["best_val_mF1"],
+        info["best_step"],
+        info["initial_val_mF1"],
+        args.out,
+    )
     if args.summary:
-        record = {"support": support.to_dict(), "matcher": matcher.to_dict(),
-                  "train": dataclasses.asdict(train), **info}
+        record = {
+            "support": support.to_dict(),
+            "matcher": matcher.to_dict(),
+            "train": dataclasses.asdict(train),
+            **info,
+        }
         with atomic_path(args.summary) as tmp:
             tmp.write_text(json.dumps(record, indent=2) + "\n")
     return 0
@@ -155,15 +190,28 @@ def _match(args: argparse.Namespace) -> int:
         if len(table) and table.descriptors.shape[1] != model.matcher.config.descriptor_dim:
             from fruitpipe.errors import input_error
 
-            raise input_error(path, f"descriptors have {table.descriptors.shape[1]} values, the model "
-                                    f"expects {model.matcher.config.descriptor_dim} (describe with this model)")
+            raise input_error(
+                path,
+                f"descriptors have {table.descriptors.shape[1]} values, the model "
+                f"expects {model.matcher.config.descriptor_dim} (describe with this model)",
+            )
     with timed(f"attention matching of {len(current)} to {len(previous)} fruit"):
-        choice, probability = match(model, current.descriptors, current.centres,
-                                    previous.descriptors, previous.centres, current.summary, previous.summary)
+        choice, probability = match(
+            model,
+            current.descriptors,
+            current.centres,
+            previous.descriptors,
+            previous.centres,
+            current.summary,
+            previous.summary,
+        )
     prev_ids = chosen_ids(choice, previous.fruit_id).astype(float)
     prev_ids[prev_ids == 0] = -1
     matches = matches_frame(current.fruit_id, prev_ids, probability)
-    write_matches(args.out, matches, {"method": "attention", "model": args.model,
-                                      "previous": args.previous, "current": args.current})
+    write_matches(
+        args.out,
+        matches,
+        {"method": "attention", "model": args.model, "previous": args.previous, "current": args.current},
+    )
     log.info("%d of %d fruit matched, written to %s", int((prev_ids >= 0).sum()), len(matches), args.out)
     return 0

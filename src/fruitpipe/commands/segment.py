@@ -10,6 +10,7 @@ as ``--settings JSON`` (the config block Snakemake passes as a param).
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 NAME = "segment"
 HELP = "fruit instance segmentation: train, infer, classical baseline, evaluate"
@@ -88,8 +89,8 @@ def _labelled(path: str):
 
 def _write_predictions(args: argparse.Namespace, points, instance, confidence, extra: dict) -> None:
     from fruitpipe.io.fruits import fruits_from_points, write_fruits
-    from fruitpipe.log import log
     from fruitpipe.io.instances import write_instances
+    from fruitpipe.log import log
 
     meta = {"segmenter": args.name, "points": args.points, **extra}
     write_instances(args.out_instances, instance, confidence, meta)
@@ -115,16 +116,26 @@ def _train(args: argparse.Namespace) -> None:
     val = [_labelled(p) for p in args.val]
     with timed(f"training on {len(train)} session(s), validating on {len(val)}"):
         result = train_segmenter(train, val, cfg, args.min_points)
-    log.info("kept epoch %d (val fruit PQ %.2f), bandwidth %.4g m, %.1f s",
-             result.epoch, result.val_fruit_pq, result.bandwidth, result.seconds)
+    log.info(
+        "kept epoch %d (val fruit PQ %.2f), bandwidth %.4g m, %.1f s",
+        result.epoch,
+        result.val_fruit_pq,
+        result.bandwidth,
+        result.seconds,
+    )
     with atomic_path(args.out) as tmp:
         torch.save(result.checkpoint(), tmp)
     for row in result.bandwidth_table:  # timings go to the log: the table must repeat byte for byte
-        log.info("bandwidth %.4g m: fruit PQ %.2f, clustering %.2f s", row["bandwidth"], row["PQ"],
-                 row["clustering_seconds"])
+        log.info(
+            "bandwidth %.4g m: fruit PQ %.2f, clustering %.2f s",
+            row["bandwidth"],
+            row["PQ"],
+            row["clustering_seconds"],
+        )
     with atomic_path(args.bandwidth_table) as tmp:
         pd.DataFrame(result.bandwidth_table, columns=["bandwidth", "PQ", "SQ", "RQ", "PQ_average"]).to_csv(
-            tmp, index=False, float_format="%.6g")
+            tmp, index=False, float_format="%.6g"
+        )
 
 
 def load_checkpoint(path: str):
@@ -163,9 +174,13 @@ def _infer(args: argparse.Namespace) -> None:
     overrides = dict(parse_settings(args.settings, "segment infer"))
     fixed = sorted(set(overrides) - set(INFER_OVERRIDES))
     if fixed:
-        raise FruitpipeError(f"segment infer: --settings may set only {', '.join(INFER_OVERRIDES)}; "
-                             f"{', '.join(fixed)} come(s) from the checkpoint")
-    infer = build_settings(InferConfig, {**dataclasses.asdict(cfg.infer), **overrides}, "segment infer settings")
+        raise FruitpipeError(
+            f"segment infer: --settings may set only {', '.join(INFER_OVERRIDES)}; "
+            f"{', '.join(fixed)} come(s) from the checkpoint"
+        )
+    infer = build_settings(
+        InferConfig, {**dataclasses.asdict(cfg.infer), **overrides}, "segment infer settings"
+    )
     points = read_points(args.points)
     with timed(f"segmenting {len(points)} points"):
         pred = segment_row(net, points.xyz, points.rgb, infer, bandwidth)
@@ -197,8 +212,17 @@ def _baseline_tune(args: argparse.Namespace) -> None:
     score = max(t["fruit_PQ"] for t in trials)
     log.info("classical baseline: val fruit PQ %.2f with %s", score, best)
     with atomic_path(args.out) as tmp:
-        tmp.write_text(json.dumps({"params": dataclasses.asdict(best), "voxel_size": cfg.voxel_size,
-                                   "neighbours": cfg.neighbours, "val_fruit_PQ": score}, indent=1))
+        tmp.write_text(
+            json.dumps(
+                {
+                    "params": dataclasses.asdict(best),
+                    "voxel_size": cfg.voxel_size,
+                    "neighbours": cfg.neighbours,
+                    "val_fruit_PQ": score,
+                },
+                indent=1,
+            )
+        )
     if args.trials:
         with atomic_path(args.trials) as tmp:
             pd.DataFrame(trials).to_csv(tmp, index=False, float_format="%.6g")
@@ -213,7 +237,7 @@ def _baseline(args: argparse.Namespace) -> None:
     from fruitpipe.segment.classical import ClassicalParams, segment_classical
 
     try:
-        saved = json.loads(open(args.params).read())
+        saved = json.loads(Path(args.params).read_text())
         params = ClassicalParams(**saved["params"])
         voxel_size, neighbours = float(saved["voxel_size"]), int(saved["neighbours"])
     except FileNotFoundError as exc:
@@ -231,9 +255,9 @@ def _evaluate(args: argparse.Namespace) -> None:
 
     from fruitpipe.errors import FruitpipeError
     from fruitpipe.io.atomic import atomic_path
+    from fruitpipe.io.instances import read_instances
     from fruitpipe.log import log
     from fruitpipe.metrics.panoptic import panoptic_scores, scores_rows
-    from fruitpipe.io.instances import read_instances
 
     points = _labelled(args.points)
     rows = []
@@ -244,8 +268,13 @@ def _evaluate(args: argparse.Namespace) -> None:
         instance, _ = read_instances(path, len(points))
         scores = panoptic_scores(points.instance, instance, args.min_points)
         rows += scores_rows(scores, session=args.session, method=method)
-        log.info("%s %s: fruit PQ %.2f, background IoU %.2f", args.session, method,
-                 100 * scores["fruit"].pq, 100 * scores["background"].iou)
+        log.info(
+            "%s %s: fruit PQ %.2f, background IoU %.2f",
+            args.session,
+            method,
+            100 * scores["fruit"].pq,
+            100 * scores["background"].iou,
+        )
     with atomic_path(args.out) as tmp:
         pd.DataFrame(rows, columns=METRIC_COLUMNS).to_csv(tmp, index=False, float_format="%.4f")
 

@@ -14,10 +14,18 @@ HELP = "write a synthetic strawberry-row season (scans with ground truth) and op
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", help="config.yaml: reads the 'synth' section and the top-level 'seed'")
-    parser.add_argument("--preset", choices=["demo", "tiny"], help="parameter preset (default: config's, else demo)")
+    parser.add_argument(
+        "--preset", choices=["demo", "tiny"], help="parameter preset (default: config's, else demo)"
+    )
     parser.add_argument("--seed", type=int, help="random seed (default: config's 'seed', else 0)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override one parameter, e.g. --set row_length=1.0 (repeatable)")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one parameter, e.g. --set row_length=1.0 (repeatable)",
+    )
     parser.add_argument("--out-dir", help="folder for the scans (default: config's synth.out_dir)")
     parser.add_argument("--sheet", help="also write a sessions sheet (TSV) naming the written scans")
 
@@ -68,8 +76,15 @@ def run(args: argparse.Namespace) -> int:
             raise FruitpipeError(f"{exc.filename or out_dir}: cannot write ({exc.strerror or exc})") from exc
     for session, path in zip(season.sessions, written):
         points = sum(len(s.local) for s in session.scans)
-        log.info("%s: %s, %d points, %d fruit (%d new, %d harvested)", session.name, path, points,
-                 len(session.fruits), len(session.new_ids), len(session.harvested_ids))
+        log.info(
+            "%s: %s, %d points, %d fruit (%d new, %d harvested)",
+            session.name,
+            path,
+            points,
+            len(session.fruits),
+            len(session.new_ids),
+            len(session.harvested_ids),
+        )
     if args.sheet:
         log.info("sessions sheet written to %s", args.sheet)
     return 0

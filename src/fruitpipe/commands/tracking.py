@@ -11,16 +11,35 @@ HELP = "score the tracks each matcher's links make (whole tracks, ID switches, f
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--session", nargs="+", required=True, help="labelled session ids in date order")
-    parser.add_argument("--points", nargs="+", type=Path, required=True,
-                        help="labelled point table per session (ground truth)")
+    parser.add_argument(
+        "--points",
+        nargs="+",
+        type=Path,
+        required=True,
+        help="labelled point table per session (ground truth)",
+    )
     parser.add_argument("--fruits", nargs="+", type=Path, required=True, help="fruit table per session")
-    parser.add_argument("--instances", nargs="+", type=Path,
-                        help="per-point predictions per session (omit when the fruit are ground truth)")
+    parser.add_argument(
+        "--instances",
+        nargs="+",
+        type=Path,
+        help="per-point predictions per session (omit when the fruit are ground truth)",
+    )
     parser.add_argument("--instances-name", required=True, help="instances source of --fruits")
-    parser.add_argument("--method", action="append", nargs="+", required=True, metavar=("NAME", "LINKS"),
-                        help="a matcher name followed by its links per session after the first; repeatable")
-    parser.add_argument("--tau", type=float, default=0.5,
-                        help="point IoU above which a predicted fruit stands for a GT fruit (default 0.5)")
+    parser.add_argument(
+        "--method",
+        action="append",
+        nargs="+",
+        required=True,
+        metavar=("NAME", "LINKS"),
+        help="a matcher name followed by its links per session after the first; repeatable",
+    )
+    parser.add_argument(
+        "--tau",
+        type=float,
+        default=0.5,
+        help="point IoU above which a predicted fruit stands for a GT fruit (default 0.5)",
+    )
     parser.add_argument("--max-gap", type=int, default=1)
     parser.add_argument("--gap-distance", type=float, default=0.03)
     parser.add_argument("--out", type=Path, required=True, help="results/metrics/tracking.csv")
@@ -71,8 +90,14 @@ def run(args: argparse.Namespace) -> int:
             tracks = chain_tracks(sessions, fruits, link_tables, GapRule(args.max_gap, args.gap_distance))
             tracks["gt_id"] = [gt_of[s].get(f, 0) for s, f in zip(tracks["session"], tracks["fruit_id"])]
             observed = tracks[tracks["gt_id"] > 0].drop_duplicates(["session", "gt_id"])
-            rows.append({"method": method, "instances": args.instances_name, "sessions": n,
-                         **score_tracks(presence, observed, sessions)})
+            rows.append(
+                {
+                    "method": method,
+                    "instances": args.instances_name,
+                    "sessions": n,
+                    **score_tracks(presence, observed, sessions),
+                }
+            )
     table = pd.DataFrame(rows)
     with atomic_path(args.out) as tmp:
         table.to_csv(tmp, index=False, float_format="%.4f", lineterminator="\n")

@@ -45,6 +45,7 @@ MATRIX_DECIMALS = 12  # ICP's threaded sums differ in the last bit between runs;
 
 # ---------------------------------------------------------------- transform files
 
+
 def read_transform(path: str | Path) -> np.ndarray:
     """Read a rigid 4x4 matrix from text, ``.npy`` or ``.json``; bad files are user errors."""
     path = Path(path)
@@ -84,14 +85,19 @@ def check_rigid(matrix: np.ndarray, source: object) -> np.ndarray:
     rotation = matrix[:3, :3]
     orthonormal_error = float(np.abs(rotation @ rotation.T - np.eye(3)).max())
     if orthonormal_error > RIGID_TOLERANCE or np.linalg.det(rotation) <= 0:
-        raise input_error(source, "transform is not rigid (rotation part not orthonormal with "
-                                  f"determinant +1; max |R R^T - I| = {orthonormal_error:.2g})")
+        raise input_error(
+            source,
+            "transform is not rigid (rotation part not orthonormal with "
+            f"determinant +1; max |R R^T - I| = {orthonormal_error:.2g})",
+        )
     return matrix
 
 
 def apply_transform(table: PointTable, matrix: np.ndarray) -> PointTable:
     """Move the points by ``matrix``; the metadata keeps the total transform applied so far."""
-    previous = np.asarray(json.loads(table.metadata["transform"])) if "transform" in table.metadata else np.eye(4)
+    previous = (
+        np.asarray(json.loads(table.metadata["transform"])) if "transform" in table.metadata else np.eye(4)
+    )
     total = matrix @ previous
     xyz = table.xyz @ matrix[:3, :3].T + matrix[:3, 3]
     metadata = dict(table.metadata, transform=metadata_json(total.tolist()))
@@ -106,8 +112,9 @@ def transform_error(estimated: np.ndarray, truth: np.ndarray, xyz: np.ndarray) -
     """
     delta = estimated @ np.linalg.inv(truth)
     lo, hi = xyz.min(axis=0), xyz.max(axis=0)
-    corners = np.array([[hi[0] if i & 1 else lo[0], hi[1] if i & 2 else lo[1], hi[2] if i & 4 else lo[2]]
-                        for i in range(8)])
+    corners = np.array(
+        [[hi[0] if i & 1 else lo[0], hi[1] if i & 2 else lo[1], hi[2] if i & 4 else lo[2]] for i in range(8)]
+    )
     moved = truth[:3, :3] @ corners.T + truth[:3, 3:4]  # corners in the estimate's target frame
     displaced = delta[:3, :3] @ moved + delta[:3, 3:4]
     displacement = float(np.linalg.norm(displaced - moved, axis=0).max())
@@ -121,6 +128,7 @@ def rotation_angle_deg(rotation: np.ndarray) -> float:
 
 
 # ---------------------------------------------------------------- estimation
+
 
 @dataclass
 class Registration:
@@ -142,8 +150,9 @@ class Registration:
         return out
 
 
-def static_mask(table: PointTable, clearance: float, fruits: list[pd.DataFrame] = (),
-                voxel_size: float | None = None) -> np.ndarray:
+def static_mask(
+    table: PointTable, clearance: float, fruits: list[pd.DataFrame] = (), voxel_size: float | None = None
+) -> np.ndarray:
     """True for points farther than ``clearance`` from annotated fruit points and from the
     spheres (centre, radius) of the given fruit tables: the structure that does not move."""
     keep = np.ones(len(table), dtype=bool)
@@ -163,25 +172,34 @@ def static_mask(table: PointTable, clearance: float, fruits: list[pd.DataFrame] 
     return keep
 
 
-def estimate_transform(source: PointTable, reference: PointTable, settings: RegistrationSettings,
-                       source_fruits: list[pd.DataFrame] = (),
-                       reference_fruits: list[pd.DataFrame] = ()) -> Registration:
+def estimate_transform(
+    source: PointTable,
+    reference: PointTable,
+    settings: RegistrationSettings,
+    source_fruits: list[pd.DataFrame] = (),
+    reference_fruits: list[pd.DataFrame] = (),
+) -> Registration:
     """Rigid transform taking ``source`` onto ``reference``, estimated on static structure."""
     import open3d as o3d
 
     o3d.utility.random.seed(settings.seed)
     o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)  # its warnings bypass our log
     reg = o3d.pipelines.registration
-    src_static = source.subset(static_mask(source, settings.fruit_clearance, source_fruits, settings.voxel_size))
-    ref_static = reference.subset(static_mask(reference, settings.fruit_clearance, reference_fruits,
-                                              settings.voxel_size))
+    src_static = source.subset(
+        static_mask(source, settings.fruit_clearance, source_fruits, settings.voxel_size)
+    )
+    ref_static = reference.subset(
+        static_mask(reference, settings.fruit_clearance, reference_fruits, settings.voxel_size)
+    )
     scales = _scales(settings.voxel_size, settings.coarse_voxel_size)
     src_clouds = {s: _cloud(src_static, s) for s in scales}
     ref_clouds = {s: _cloud(ref_static, s) for s in scales}
     for label, clouds in (("source", src_clouds), ("reference", ref_clouds)):
         if len(clouds[scales[0]].points) < 10:
-            raise FruitpipeError(f"registration: the {label} has only {len(clouds[scales[0]].points)} static "
-                                 f"voxels at {scales[0]} m; nothing to register on")
+            raise FruitpipeError(
+                f"registration: the {label} has only {len(clouds[scales[0]].points)} static "
+                f"voxels at {scales[0]} m; nothing to register on"
+            )
 
     coarse_src, coarse_ref = src_clouds[scales[0]], ref_clouds[scales[0]]
     finest_src, finest_ref = src_clouds[scales[-1]], ref_clouds[scales[-1]]
@@ -196,7 +214,9 @@ def estimate_transform(source: PointTable, reference: PointTable, settings: Regi
         return matrix
 
     def probe_fitness(matrix: np.ndarray) -> float:
-        return reg.evaluate_registration(src_clouds[probe[-1]], ref_clouds[probe[-1]], probe_distance, matrix).fitness
+        return reg.evaluate_registration(
+            src_clouds[probe[-1]], ref_clouds[probe[-1]], probe_distance, matrix
+        ).fitness
 
     matrix, start, coarse_run = None, "coarse", settings.coarse == "always"
     if not coarse_run:
@@ -206,8 +226,9 @@ def estimate_transform(source: PointTable, reference: PointTable, settings: Regi
         log.info("registration: ICP from the given pose moved it by %.3f m (fitness %.3f)", moved, fitness)
         # ICP is trusted for small corrections only; a large one may be a slide along the
         # row onto the wrong plant, so the feature-based start has to confirm or beat it.
-        coarse_run = settings.coarse == "auto" and (moved > settings.coarse_voxel_size
-                                                    or fitness < settings.min_fitness)
+        coarse_run = settings.coarse == "auto" and (
+            moved > settings.coarse_voxel_size or fitness < settings.min_fitness
+        )
     if coarse_run:
         candidate = refined(_coarse_alignment(coarse_src, coarse_ref, scales[0], settings), probe)
         if matrix is None or probe_fitness(candidate) > probe_fitness(matrix):
@@ -216,9 +237,15 @@ def estimate_transform(source: PointTable, reference: PointTable, settings: Regi
         matrix = refined(matrix, scales[-1:], colored=settings.method == "colored")
     matrix = np.round(matrix, MATRIX_DECIMALS)
     quality = reg.evaluate_registration(finest_src, finest_ref, settings.max_correspondence, matrix)
-    return Registration(matrix=matrix, fitness=float(quality.fitness), inlier_rmse=float(quality.inlier_rmse),
-                        coarse_run=bool(coarse_run), start=start, source_points=len(finest_src.points),
-                        reference_points=len(finest_ref.points))
+    return Registration(
+        matrix=matrix,
+        fitness=float(quality.fitness),
+        inlier_rmse=float(quality.inlier_rmse),
+        coarse_run=bool(coarse_run),
+        start=start,
+        source_points=len(finest_src.points),
+        reference_points=len(finest_ref.points),
+    )
 
 
 def _largest_displacement(matrix: np.ndarray, xyz: np.ndarray) -> float:
@@ -234,8 +261,10 @@ def check_quality(result: Registration, settings: RegistrationSettings, session:
     if result.inlier_rmse > settings.max_rmse:
         problems.append(f"inlier RMSE {result.inlier_rmse * 1000:.2f} mm > {settings.max_rmse * 1000:.2f} mm")
     if problems:
-        raise FruitpipeError(f"session {session}: registration onto {reference} is poor: {', '.join(problems)} "
-                             f"(at {settings.max_correspondence * 1000:.1f} mm correspondence distance)")
+        raise FruitpipeError(
+            f"session {session}: registration onto {reference} is poor: {', '.join(problems)} "
+            f"(at {settings.max_correspondence * 1000:.1f} mm correspondence distance)"
+        )
 
 
 def _scales(finest: float, coarsest: float) -> list[float]:
@@ -269,16 +298,24 @@ def _coarse_alignment(source, reference, voxel_size: float, settings: Registrati
     ref_features = reg.compute_fpfh_feature(reference, search)
     distance = 1.5 * voxel_size
     result = reg.registration_ransac_based_on_feature_matching(
-        source, reference, src_features, ref_features, True, distance,
-        reg.TransformationEstimationPointToPoint(False), 3,
+        source,
+        reference,
+        src_features,
+        ref_features,
+        True,
+        distance,
+        reg.TransformationEstimationPointToPoint(False),
+        3,
         [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9), reg.CorrespondenceCheckerBasedOnDistance(distance)],
-        reg.RANSACConvergenceCriteria(settings.ransac_iterations, settings.ransac_confidence))
+        reg.RANSACConvergenceCriteria(settings.ransac_iterations, settings.ransac_confidence),
+    )
     log.info("registration: RANSAC fitness %.3f at %.3f m", result.fitness, distance)
     return np.asarray(result.transformation)
 
 
-def _refine(source, reference, voxel_size: float, init: np.ndarray, settings: RegistrationSettings,
-            colored: bool) -> np.ndarray:
+def _refine(
+    source, reference, voxel_size: float, init: np.ndarray, settings: RegistrationSettings, colored: bool
+) -> np.ndarray:
     """One ICP level; the Tukey kernel down-weights what changed between weeks.
 
     Coloured ICP only polishes a converged pose (it loses its correspondences from far
@@ -298,5 +335,10 @@ def _refine(source, reference, voxel_size: float, init: np.ndarray, settings: Re
     else:
         estimation = reg.TransformationEstimationPointToPlane(loss)
         result = reg.registration_icp(source, reference, distance, init, estimation, criteria)
-    log.debug("registration: ICP at %.4f m: fitness %.3f, RMSE %.5f m", voxel_size, result.fitness, result.inlier_rmse)
+    log.debug(
+        "registration: ICP at %.4f m: fitness %.3f, RMSE %.5f m",
+        voxel_size,
+        result.fitness,
+        result.inlier_rmse,
+    )
     return np.asarray(result.transformation)

@@ -60,8 +60,9 @@ def make_tiles(u: np.ndarray, width: float, overlap: float) -> list[Tile]:
     for k in range(n):
         a = np.searchsorted(su, starts[k], side="left")
         b = np.searchsorted(su, ends[k], side="right") if k < n - 1 else len(su)
-        tiles.append(Tile(k, starts[k], ends[k], bounds[k], bounds[k + 1], k > 0, k < n - 1,
-                          np.sort(order[a:b])))
+        tiles.append(
+            Tile(k, starts[k], ends[k], bounds[k], bounds[k + 1], k > 0, k < n - 1, np.sort(order[a:b]))
+        )
     return tiles
 
 
@@ -85,8 +86,9 @@ def kept_instances(tile: Tile, u: np.ndarray, instance: np.ndarray, margin: floa
     return ids[keep]
 
 
-def stitch(u: np.ndarray, tiles: list[Tile], instances: list[np.ndarray], scores: list[np.ndarray],
-           margin: float) -> tuple[np.ndarray, np.ndarray]:
+def stitch(
+    u: np.ndarray, tiles: list[Tile], instances: list[np.ndarray], scores: list[np.ndarray], margin: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Row-wide ``(instance uint32, score float32)`` from per-tile instance ids and scores.
 
     Kept instances get new ids 1..K in tile order. A point claimed by two kept instances

@@ -10,8 +10,8 @@ import pandas as pd
 
 from fruitpipe.errors import FruitpipeError, input_error
 from fruitpipe.growth.tables import data_dictionary, fruit_rows, observation_rows, weekly_rows
-from fruitpipe.growth.traits import fit_sphere
 from fruitpipe.growth.tracks import GapRule, chain_tracks
+from fruitpipe.growth.traits import fit_sphere
 from fruitpipe.io.atomic import atomic_path
 from fruitpipe.io.fruits import read_fruits
 from fruitpipe.io.instances import read_instances
@@ -48,8 +48,9 @@ def fitted_radii(points: Path, instances: Path | None) -> pd.Series:
     return pd.Series(radii, dtype=float)
 
 
-def write_growth(files: list[SessionFiles], out_dir: Path, method: str, instances: str,
-                 rule: GapRule = GapRule()) -> None:
+def write_growth(
+    files: list[SessionFiles], out_dir: Path, method: str, instances: str, rule: GapRule = GapRule()
+) -> None:
     """Chain tracks over ``files`` (any order; sorted by date) and write the growth tables."""
     files = sorted(files, key=lambda f: f.date)
     if not files:

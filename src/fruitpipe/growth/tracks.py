@@ -25,8 +25,12 @@ class GapRule:
     gap_distance: float = 0.03  # metres between the last and the new centre
 
 
-def chain_tracks(sessions: list[str], fruits: dict[str, pd.DataFrame],
-                 links: dict[str, pd.DataFrame], rule: GapRule = GapRule()) -> pd.DataFrame:
+def chain_tracks(
+    sessions: list[str],
+    fruits: dict[str, pd.DataFrame],
+    links: dict[str, pd.DataFrame],
+    rule: GapRule = GapRule(),
+) -> pd.DataFrame:
     """Assign a track id to every fruit of every session (sessions in time order).
 
     ``fruits[s]`` holds ``fruit_id, x, y, z``; ``links[s]`` (for every session but the first)
@@ -46,12 +50,20 @@ def chain_tracks(sessions: list[str], fruits: dict[str, pd.DataFrame],
         if t > 0 and session in links:
             previous = track_of[sessions[t - 1]]
             link = links[session]
-            for fruit_id, prev_id, prob in zip(link["fruit_id"], link["previous_fruit_id"], link["probability"]):
+            for fruit_id, prev_id, prob in zip(
+                link["fruit_id"], link["previous_fruit_id"], link["probability"]
+            ):
                 if pd.notna(prev_id) and int(prev_id) in previous:
-                    assigned[int(fruit_id)] = (previous[int(prev_id)], float(prob) if pd.notna(prob) else float("nan"))
+                    assigned[int(fruit_id)] = (
+                        previous[int(prev_id)],
+                        float(prob) if pd.notna(prob) else float("nan"),
+                    )
         continued = {track for track, _ in assigned.values()}
-        lost = [track for track, (seen, _) in last_seen.items()
-                if track not in continued and 2 <= t - seen <= rule.max_gap + 1]
+        lost = [
+            track
+            for track, (seen, _) in last_seen.items()
+            if track not in continued and 2 <= t - seen <= rule.max_gap + 1
+        ]
         unlinked = [i for i, fruit_id in enumerate(ids) if int(fruit_id) not in assigned]
         for i, track in _bridge(centres, unlinked, lost, last_seen, rule.gap_distance):
             assigned[int(ids[i])] = (track, float("nan"))
@@ -66,8 +78,13 @@ def chain_tracks(sessions: list[str], fruits: dict[str, pd.DataFrame],
     return pd.DataFrame(rows, columns=TRACK_COLUMNS)
 
 
-def _bridge(centres: np.ndarray, unlinked: list[int], lost: list[int],
-            last_seen: dict[int, tuple[int, np.ndarray]], gate: float) -> list[tuple[int, int]]:
+def _bridge(
+    centres: np.ndarray,
+    unlinked: list[int],
+    lost: list[int],
+    last_seen: dict[int, tuple[int, np.ndarray]],
+    gate: float,
+) -> list[tuple[int, int]]:
     """Greedy nearest-first pairing of unlinked fruit with lost tracks inside the gate."""
     if not unlinked or not lost:
         return []

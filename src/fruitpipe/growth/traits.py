@@ -28,13 +28,13 @@ def fit_sphere(points: np.ndarray) -> tuple[np.ndarray, float]:
     fallback = centroid, float(np.sqrt(((points - centroid) ** 2).sum(axis=1).mean()))
     local = points - centroid
     design = np.hstack([2 * local, np.ones((len(local), 1))])
-    target = (local ** 2).sum(axis=1)
+    target = (local**2).sum(axis=1)
     solution, _, rank, _ = np.linalg.lstsq(design, target, rcond=None)
     if rank < 4:
         return fallback
     centre = solution[:3]
     radius_sq = solution[3] + centre @ centre
-    spread = float(np.sqrt((local ** 2).sum(axis=1).max()))
+    spread = float(np.sqrt((local**2).sum(axis=1).max()))
     if radius_sq <= 0 or np.sqrt(radius_sq) > 1.5 * spread:
         return fallback  # a nearly flat patch: the fit extrapolates a huge sphere
     return centroid + centre, float(np.sqrt(radius_sq))

@@ -9,8 +9,9 @@ import pandas as pd
 from fruitpipe.errors import input_error
 
 
-def read_csv_table(path: str | Path, required: list[str], what: str = "table",
-                   text: tuple[str, ...] = ()) -> pd.DataFrame:
+def read_csv_table(
+    path: str | Path, required: list[str], what: str = "table", text: tuple[str, ...] = ()
+) -> pd.DataFrame:
     """A CSV with at least the ``required`` columns; ``text`` columns stay strings (a level
     ``0.10`` must not become ``0.1``). An empty file is an empty table."""
     path = Path(path)

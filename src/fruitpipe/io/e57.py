@@ -38,7 +38,9 @@ def read_e57(path: Path, embedded_labels: bool = False) -> RawScan:
     from pye57 import libe57
 
     if embedded_labels:
-        raise input_error(path, "E57 has no per-point instance field; give a sidecar labels file instead of 'embedded'")
+        raise input_error(
+            path, "E57 has no per-point instance field; give a sidecar labels file instead of 'embedded'"
+        )
     try:
         image = libe57.ImageFile(str(path), "r")
     except libe57.E57Exception as exc:
@@ -80,8 +82,11 @@ def _combine(scans: list[_Scan], path: Path) -> RawScan:
     no_intensity = [s.name for s in scans if s.intensity is None]
     keep_intensity = not no_intensity
     if no_intensity and len(no_intensity) < len(scans):
-        log.warning("%s: intensity dropped for the whole file because some scans lack it: %s",
-                    path, ", ".join(no_intensity))
+        log.warning(
+            "%s: intensity dropped for the whole file because some scans lack it: %s",
+            path,
+            ", ".join(no_intensity),
+        )
     rgbs = [grey(len(s.xyz)) if s.rgb is None else s.rgb for s in scans]
     valids = [np.ones(len(s.xyz), bool) if s.valid is None else s.valid for s in scans]
     any_flags = any(s.valid is not None for s in scans)
@@ -163,7 +168,7 @@ def _buffer_dtype(node, name: str) -> np.dtype:
             return np.dtype(np.uint8)
         if low >= 0 and high <= 65535:
             return np.dtype(np.uint16)
-        if -128 <= low and high <= 127:
+        if low >= -128 and high <= 127:
             return np.dtype(np.int8)
     return np.dtype(np.float64)
 
@@ -181,11 +186,13 @@ def _pose(scan) -> tuple[np.ndarray, np.ndarray]:
         norm = np.sqrt(w * w + x * x + y * y + z * z)
         if norm > 0:
             w, x, y, z = w / norm, x / norm, y / norm, z / norm
-            rotation = np.array([
-                [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-            ])
+            rotation = np.array(
+                [
+                    [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                    [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                    [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+                ]
+            )
     if pose.isDefined("translation"):
         t = pose["translation"]
         translation = np.array([_node_value(t[k]) for k in ("x", "y", "z")])
@@ -234,16 +241,21 @@ def _read_one(image, scan_node, index: int, path: Path) -> _Scan:
     if all(c in fields for c in COLOURS):
         rgb = columns(n, np.uint8)
         for i, c in enumerate(COLOURS):
-            channel = c[len("color"):]
-            bounds = (_limits(scan, "colorLimits", f"color{channel}Minimum", f"color{channel}Maximum")
-                      or _field_bounds(proto[c]) or (0.0, 1.0))
+            channel = c[len("color") :]
+            bounds = (
+                _limits(scan, "colorLimits", f"color{channel}Minimum", f"color{channel}Maximum")
+                or _field_bounds(proto[c])
+                or (0.0, 1.0)
+            )
             rgb[:, i] = scale_to_uint8(fields[c], *bounds)
         if "isColorInvalid" in fields:
             rgb[fields["isColorInvalid"] != 0] = GREY
     intensity = None
     if "intensity" in fields:
         raw = fields["intensity"]
-        bounds = _limits(scan, "intensityLimits", "intensityMinimum", "intensityMaximum") or _field_bounds(proto["intensity"])
+        bounds = _limits(scan, "intensityLimits", "intensityMinimum", "intensityMaximum") or _field_bounds(
+            proto["intensity"]
+        )
         if bounds is None or bounds[1] <= bounds[0]:
             ok = raw[np.isfinite(raw)]
             bounds = (float(ok.min()), float(ok.max())) if ok.size else (0.0, 0.0)
@@ -278,7 +290,7 @@ def _read_fields(image, points, targets: list[tuple[str, np.ndarray]], n: int, d
                 break
             if not direct:
                 for (_, arr), buf in zip(targets, staging):
-                    arr[done:done + got] = buf[:got]
+                    arr[done : done + got] = buf[:got]
             done += got
     finally:
         reader.close()

@@ -18,18 +18,25 @@ import pyarrow as pa
 from fruitpipe.io.parquet import read_table, with_metadata, write_table
 
 FRUIT_COLUMNS = ["fruit_id", "x", "y", "z", "radius", "n_points", "red", "green", "blue", "confidence"]
-FRUIT_SCHEMA = pa.schema([
-    pa.field("fruit_id", pa.uint32()),
-    pa.field("x", pa.float64()), pa.field("y", pa.float64()), pa.field("z", pa.float64()),
-    pa.field("radius", pa.float64()),
-    pa.field("n_points", pa.int64()),
-    pa.field("red", pa.float32()), pa.field("green", pa.float32()), pa.field("blue", pa.float32()),
-    pa.field("confidence", pa.float32()),
-])
+FRUIT_SCHEMA = pa.schema(
+    [
+        pa.field("fruit_id", pa.uint32()),
+        pa.field("x", pa.float64()),
+        pa.field("y", pa.float64()),
+        pa.field("z", pa.float64()),
+        pa.field("radius", pa.float64()),
+        pa.field("n_points", pa.int64()),
+        pa.field("red", pa.float32()),
+        pa.field("green", pa.float32()),
+        pa.field("blue", pa.float32()),
+        pa.field("confidence", pa.float32()),
+    ]
+)
 
 
-def fruits_from_points(xyz: np.ndarray, rgb: np.ndarray, instance: np.ndarray,
-                       confidence: np.ndarray | None = None) -> pd.DataFrame:
+def fruits_from_points(
+    xyz: np.ndarray, rgb: np.ndarray, instance: np.ndarray, confidence: np.ndarray | None = None
+) -> pd.DataFrame:
     """One row per non-zero instance id, sorted by id.
 
     ``confidence`` is per point (e.g. the fruit probability); a fruit's confidence is its
@@ -54,16 +61,21 @@ def fruits_from_points(xyz: np.ndarray, rgb: np.ndarray, instance: np.ndarray,
     else:
         conf = np.bincount(inverse, weights=np.asarray(confidence, np.float64)[fruit], minlength=k)
         conf /= np.maximum(counts, 1)
-    return pd.DataFrame({
-        "fruit_id": ids.astype(np.uint32),
-        "x": centre[:, 0], "y": centre[:, 1], "z": centre[:, 2],
-        "radius": radius,
-        "n_points": counts.astype(np.int64),
-        "red": colour[:, 0].astype(np.float32),
-        "green": colour[:, 1].astype(np.float32),
-        "blue": colour[:, 2].astype(np.float32),
-        "confidence": conf.astype(np.float32),
-    }, columns=FRUIT_COLUMNS)
+    return pd.DataFrame(
+        {
+            "fruit_id": ids.astype(np.uint32),
+            "x": centre[:, 0],
+            "y": centre[:, 1],
+            "z": centre[:, 2],
+            "radius": radius,
+            "n_points": counts.astype(np.int64),
+            "red": colour[:, 0].astype(np.float32),
+            "green": colour[:, 1].astype(np.float32),
+            "blue": colour[:, 2].astype(np.float32),
+            "confidence": conf.astype(np.float32),
+        },
+        columns=FRUIT_COLUMNS,
+    )
 
 
 def write_fruits(path: str | Path, fruits: pd.DataFrame, metadata: dict[str, str] | None = None) -> None:

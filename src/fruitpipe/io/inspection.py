@@ -18,8 +18,9 @@ SCALE = 1e-4  # 0.1 mm: finer than scanner noise, and 32-bit integers span +-200
 EXTRA_DIMS = {"semantic": np.uint8, "instance": np.uint32, "track_id": np.uint32}
 
 
-def write_inspection_laz(path: str | Path, points: PointTable, semantic: np.ndarray,
-                         instance: np.ndarray, track_id: np.ndarray) -> None:
+def write_inspection_laz(
+    path: str | Path, points: PointTable, semantic: np.ndarray, instance: np.ndarray, track_id: np.ndarray
+) -> None:
     """Write a LAZ 1.4 (point format 7: RGB) with the three label dimensions, atomically."""
     header = laspy.LasHeader(point_format=7, version="1.4")
     header.add_extra_dims([laspy.ExtraBytesParams(name=n, type=t) for n, t in EXTRA_DIMS.items()])

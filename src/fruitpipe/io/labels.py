@@ -45,7 +45,9 @@ def to_instance(values: np.ndarray, path: str | Path) -> np.ndarray:
     if values.dtype.kind not in "uif":
         raise input_error(path, f"'{COLUMN}' must be integers, got {values.dtype}")
     if values.size and values.dtype not in (np.uint8, np.uint16, np.uint32):
-        if values.dtype.kind == "f" and not (np.isfinite(values).all() and (values == np.round(values)).all()):
+        if values.dtype.kind == "f" and not (
+            np.isfinite(values).all() and (values == np.round(values)).all()
+        ):
             raise input_error(path, f"'{COLUMN}' must hold whole numbers")
         low, high = values.min(), values.max()
         if low < 0 or high > MAX_LABEL:

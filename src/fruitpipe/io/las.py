@@ -36,7 +36,9 @@ def read_las(path: Path, embedded_labels: bool = False) -> RawScan:
                 needed = header.offset_to_point_data + n * header.point_format.size
                 size = path.stat().st_size
                 if size < needed:
-                    raise input_error(path, f"truncated: {size} bytes, but its header's {n} points need {needed}")
+                    raise input_error(
+                        path, f"truncated: {size} bytes, but its header's {n} points need {needed}"
+                    )
             dims = set(header.point_format.dimension_names)
             has_rgb = {"red", "green", "blue"} <= dims
             want_instance = embedded_labels and "instance" in set(header.point_format.extra_dimension_names)
@@ -74,8 +76,10 @@ def read_las(path: Path, embedded_labels: bool = False) -> RawScan:
     if done != n:
         raise input_error(path, f"truncated: read {done} of the {n} points its header declares")
 
-    notes = {"las_version": f"{header.version.major}.{header.version.minor}",
-             "las_point_format": str(header.point_format.id)}
+    notes = {
+        "las_version": f"{header.version.major}.{header.version.minor}",
+        "las_point_format": str(header.point_format.id),
+    }
     if rgb16 is None:
         rgb = grey(n)
         notes["colour"] = "none (grey)"
@@ -90,6 +94,12 @@ def read_las(path: Path, embedded_labels: bool = False) -> RawScan:
     eight_bit_intensity = n > 0 and int(intensity16.max()) <= EIGHT_BIT_MAX
     intensity = scale_to_unit(intensity16, 0.0, 255.0 if eight_bit_intensity else 65535.0)
     notes["intensity"] = "8-bit in 16-bit field" if eight_bit_intensity else "16-bit"
-    return RawScan(xyz=xyz, rgb=rgb, intensity=intensity, instance=instance, valid=None,
-                   format="laz" if path.suffix.lower() == ".laz" else "las", notes=notes)
-
+    return RawScan(
+        xyz=xyz,
+        rgb=rgb,
+        intensity=intensity,
+        instance=instance,
+        valid=None,
+        format="laz" if path.suffix.lower() == ".laz" else "las",
+        notes=notes,
+    )

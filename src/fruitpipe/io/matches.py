@@ -18,15 +18,18 @@ from fruitpipe.errors import input_error
 from fruitpipe.io.parquet import read_table, with_metadata, write_table
 
 MATCH_COLUMNS = ["fruit_id", "previous_fruit_id", "probability"]
-MATCH_SCHEMA = pa.schema([
-    pa.field("fruit_id", pa.uint32(), nullable=False),
-    pa.field("previous_fruit_id", pa.uint32()),
-    pa.field("probability", pa.float32()),
-])
+MATCH_SCHEMA = pa.schema(
+    [
+        pa.field("fruit_id", pa.uint32(), nullable=False),
+        pa.field("previous_fruit_id", pa.uint32()),
+        pa.field("probability", pa.float32()),
+    ]
+)
 
 
-def matches_frame(fruit_id: np.ndarray, previous_fruit_id: np.ndarray,
-                  probability: np.ndarray | None = None) -> pd.DataFrame:
+def matches_frame(
+    fruit_id: np.ndarray, previous_fruit_id: np.ndarray, probability: np.ndarray | None = None
+) -> pd.DataFrame:
     """Build a matches table; ``previous_fruit_id`` < 0 (or NaN) means no match."""
     fruit_id = np.asarray(fruit_id, dtype=np.int64)
     prev = np.asarray(previous_fruit_id, dtype=np.float64)
@@ -38,12 +41,15 @@ def matches_frame(fruit_id: np.ndarray, previous_fruit_id: np.ndarray,
     prob = np.asarray(probability, dtype=np.float64)
     prob_col = pd.array(prob.astype(np.float32), dtype="Float32")
     prob_col[~np.isfinite(prob)] = pd.NA
-    return pd.DataFrame({"fruit_id": fruit_id.astype(np.uint32), "previous_fruit_id": prev_col,
-                         "probability": prob_col}, columns=MATCH_COLUMNS)
+    return pd.DataFrame(
+        {"fruit_id": fruit_id.astype(np.uint32), "previous_fruit_id": prev_col, "probability": prob_col},
+        columns=MATCH_COLUMNS,
+    )
 
 
-def matches_from_choice(previous_ids: np.ndarray, current_ids: np.ndarray, choice: np.ndarray,
-                        probability: np.ndarray) -> pd.DataFrame:
+def matches_from_choice(
+    previous_ids: np.ndarray, current_ids: np.ndarray, choice: np.ndarray, probability: np.ndarray
+) -> pd.DataFrame:
     """Matches table from an assignment: ``choice`` indexes ``previous_ids`` per current fruit
     (negative = no match); ``probability`` is kept only for matched fruit."""
     previous_ids = np.asarray(previous_ids, dtype=np.int64)

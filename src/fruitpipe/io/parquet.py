@@ -27,8 +27,11 @@ def with_metadata(table: pa.Table, metadata: dict[str, str] | None) -> pa.Table:
 def metadata_of(table: pa.Table) -> dict[str, str]:
     """The ``fruitpipe.`` metadata of a table, prefix removed."""
     raw = table.schema.metadata or {}
-    return {k.decode()[len(META_PREFIX):]: v.decode() for k, v in raw.items()
-            if k.decode().startswith(META_PREFIX)}
+    return {
+        k.decode()[len(META_PREFIX) :]: v.decode()
+        for k, v in raw.items()
+        if k.decode().startswith(META_PREFIX)
+    }
 
 
 def write_table(path: str | Path, table: pa.Table) -> None:
@@ -41,7 +44,9 @@ def _article(noun: str) -> str:
     return "an" if noun[:1] in "aeiou" else "a"
 
 
-def read_table(path: str | Path, required: list[str], what: str, columns: list[str] | None = None) -> pa.Table:
+def read_table(
+    path: str | Path, required: list[str], what: str, columns: list[str] | None = None
+) -> pa.Table:
     """Read a table that must hold the ``required`` columns; ``what`` names it in errors."""
     path = Path(path)
     if not path.exists():

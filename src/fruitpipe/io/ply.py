@@ -54,8 +54,13 @@ def read_ply(path: Path, embedded_labels: bool = False) -> RawScan:
     for i, c in enumerate("xyz"):
         xyz[:, i] = vertex[c]
 
-    encoding = "ascii" if ply.text else {"<": "binary_little_endian", ">": "binary_big_endian"}.get(
-        ply.byte_order, "binary_little_endian" if np.little_endian else "binary_big_endian")
+    encoding = (
+        "ascii"
+        if ply.text
+        else {"<": "binary_little_endian", ">": "binary_big_endian"}.get(
+            ply.byte_order, "binary_little_endian" if np.little_endian else "binary_big_endian"
+        )
+    )
     notes = {"ply_format": encoding}
     colour = next((trio for trio in COLOUR_NAMES if all(c in props for c in trio)), None)
     if colour is None:
@@ -72,8 +77,9 @@ def read_ply(path: Path, embedded_labels: bool = False) -> RawScan:
     intensity_name = next((name for name in INTENSITY_NAMES if name in props), None)
     intensity = None if intensity_name is None else _unit_intensity(_native(vertex[intensity_name]))
     instance = _native(vertex["instance"]) if embedded_labels and "instance" in props else None
-    return RawScan(xyz=xyz, rgb=rgb, intensity=intensity, instance=instance, valid=None,
-                   format="ply", notes=notes)
+    return RawScan(
+        xyz=xyz, rgb=rgb, intensity=intensity, instance=instance, valid=None, format="ply", notes=notes
+    )
 
 
 def _native(values: np.ndarray) -> np.ndarray:

@@ -42,11 +42,16 @@ class PointTable:
     def __len__(self) -> int:
         return int(self.xyz.shape[0])
 
-    def subset(self, mask_or_index: np.ndarray) -> "PointTable":
+    def subset(self, mask_or_index: np.ndarray) -> PointTable:
         """Rows selected by a boolean mask or an index array; metadata is kept."""
         pick = lambda a: None if a is None else a[mask_or_index]  # noqa: E731
-        return PointTable(self.xyz[mask_or_index], self.rgb[mask_or_index], pick(self.intensity),
-                          pick(self.instance), dict(self.metadata))
+        return PointTable(
+            self.xyz[mask_or_index],
+            self.rgb[mask_or_index],
+            pick(self.intensity),
+            pick(self.instance),
+            dict(self.metadata),
+        )
 
     def validate(self) -> None:
         """Raise ValueError when arrays do not follow the schema (a programming error)."""
@@ -55,7 +60,9 @@ class PointTable:
             raise ValueError(f"xyz must be (N, 3) float64, got {self.xyz.shape} {self.xyz.dtype}")
         if self.rgb.shape != (n, 3) or self.rgb.dtype != np.uint8:
             raise ValueError(f"rgb must be (N, 3) uint8, got {self.rgb.shape} {self.rgb.dtype}")
-        if self.intensity is not None and (self.intensity.shape != (n,) or self.intensity.dtype != np.float32):
+        if self.intensity is not None and (
+            self.intensity.shape != (n,) or self.intensity.dtype != np.float32
+        ):
             raise ValueError("intensity must be (N,) float32")
         if self.instance is not None and (self.instance.shape != (n,) or self.instance.dtype != np.uint32):
             raise ValueError("instance must be (N,) uint32")

@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import hashlib
 import threading
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -129,7 +129,9 @@ def read_scan(path: str | Path, labels: str | Path | None = None) -> PointTable:
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in SUFFIXES:
-        raise input_error(path, f"unknown scan file extension {path.suffix!r} (expected one of {', '.join(SUFFIXES)})")
+        raise input_error(
+            path, f"unknown scan file extension {path.suffix!r} (expected one of {', '.join(SUFFIXES)})"
+        )
     if not path.is_file():
         raise input_error(path, "no such file")
     embedded = labels is not None and str(labels) == EMBEDDED
@@ -154,8 +156,11 @@ def read_scan(path: str | Path, labels: str | Path | None = None) -> PointTable:
     elif sidecar is not None:
         instance = sidecar
         if len(instance) != n_raw:
-            raise input_error(labels, f"{len(instance)} labels, but {path} holds {n_raw} points "
-                                      "(one label per point in file order, before invalid points are dropped)")
+            raise input_error(
+                labels,
+                f"{len(instance)} labels, but {path} holds {n_raw} points "
+                "(one label per point in file order, before invalid points are dropped)",
+            )
     else:
         instance = None
 
@@ -167,12 +172,21 @@ def read_scan(path: str | Path, labels: str | Path | None = None) -> PointTable:
         keep = raw.valid if keep is None else keep & raw.valid
     n_keep = n_raw if keep is None else int(np.count_nonzero(keep))
     if n_keep == 0:
-        raise input_error(path, f"all {n_raw} points are invalid ({n_flagged} flagged invalid by the file, "
-                                f"{n_nonfinite} with NaN/inf coordinates)")
+        raise input_error(
+            path,
+            f"all {n_raw} points are invalid ({n_flagged} flagged invalid by the file, "
+            f"{n_nonfinite} with NaN/inf coordinates)",
+        )
     dropped = n_raw - n_keep
     if dropped:
-        log.info("%s: dropped %d of %d points (%d flagged invalid by the file, %d with NaN/inf coordinates)",
-                 path, dropped, n_raw, n_flagged, n_nonfinite)
+        log.info(
+            "%s: dropped %d of %d points (%d flagged invalid by the file, %d with NaN/inf coordinates)",
+            path,
+            dropped,
+            n_raw,
+            n_flagged,
+            n_nonfinite,
+        )
     pick = (lambda a: a) if dropped == 0 else (lambda a: a[keep])  # noqa: E731
     metadata = {
         "source": str(path),

@@ -34,8 +34,12 @@ def ball_intersection_volume(r0: np.ndarray, r1: np.ndarray, d: np.ndarray) -> n
     volume[contained] = 4.0 / 3.0 * np.pi * np.minimum(r0, r1)[contained] ** 3
     lens = ~contained & (d < r0 + r1)
     a, b, c = r0[lens], r1[lens], d[lens]
-    volume[lens] = (np.pi * (a + b - c) ** 2
-                    * (c * c + 2 * c * b - 3 * b * b + 2 * c * a + 6 * a * b - 3 * a * a) / (12 * c))
+    volume[lens] = (
+        np.pi
+        * (a + b - c) ** 2
+        * (c * c + 2 * c * b - 3 * b * b + 2 * c * a + 6 * a * b - 3 * a * a)
+        / (12 * c)
+    )
     return volume
 
 
@@ -63,8 +67,9 @@ def sphere_iou_pairs(c0: np.ndarray, r0: np.ndarray, c1: np.ndarray, r1: np.ndar
     return i[keep], j[keep], iou[keep]
 
 
-def point_iou_pairs(gt_instance: np.ndarray, pred_instance: np.ndarray,
-                    gt_ids: np.ndarray, pred_ids: np.ndarray) -> IouPairs:
+def point_iou_pairs(
+    gt_instance: np.ndarray, pred_instance: np.ndarray, gt_ids: np.ndarray, pred_ids: np.ndarray
+) -> IouPairs:
     """Point-level IoU of every overlapping (ground truth, prediction) pair, from per-point labels (0 = none).
 
     Counts co-occurring label pairs by sorting: memory follows the points, not A x B.
@@ -113,8 +118,9 @@ def sphere_iou(c0: np.ndarray, r0: np.ndarray, c1: np.ndarray, r1: np.ndarray) -
     return dense(sphere_iou_pairs(c0, r0, c1, r1), n0, n1)
 
 
-def point_iou(gt_instance: np.ndarray, pred_instance: np.ndarray,
-              gt_ids: np.ndarray, pred_ids: np.ndarray) -> np.ndarray:
+def point_iou(
+    gt_instance: np.ndarray, pred_instance: np.ndarray, gt_ids: np.ndarray, pred_ids: np.ndarray
+) -> np.ndarray:
     """Dense point-level IoU (len(gt_ids), len(pred_ids)); see :func:`point_iou_pairs`."""
     return dense(point_iou_pairs(gt_instance, pred_instance, gt_ids, pred_ids), len(gt_ids), len(pred_ids))
 
@@ -149,8 +155,13 @@ def tie_predictions(pairs: IouPairs, n_pred: int, tau: float, gt_ids: np.ndarray
     return np.where(choice == NO_MATCH, 0, gt_ids[np.maximum(choice, 0)])
 
 
-def session_iou_pairs(iou_mode: str, gt: "pd.DataFrame", predicted: "pd.DataFrame",
-                      points: "PointTable | None" = None, predicted_instances: "str | Path | None" = None) -> IouPairs:
+def session_iou_pairs(
+    iou_mode: str,
+    gt: pd.DataFrame,
+    predicted: pd.DataFrame,
+    points: PointTable | None = None,
+    predicted_instances: str | Path | None = None,
+) -> IouPairs:
     """IoU pairs of one session's GT and predicted fruit tables, by ``iou_mode``.
 
     ``sphere`` needs only the fruit tables; ``points`` needs the labelled point table and the
@@ -161,12 +172,19 @@ def session_iou_pairs(iou_mode: str, gt: "pd.DataFrame", predicted: "pd.DataFram
 
     if iou_mode == "sphere":
         centres = lambda f: f[["x", "y", "z"]].to_numpy(np.float64)  # noqa: E731
-        return sphere_iou_pairs(centres(gt), gt["radius"].to_numpy(np.float64),
-                                centres(predicted), predicted["radius"].to_numpy(np.float64))
+        return sphere_iou_pairs(
+            centres(gt),
+            gt["radius"].to_numpy(np.float64),
+            centres(predicted),
+            predicted["radius"].to_numpy(np.float64),
+        )
     if points is None or predicted_instances is None:
         raise FruitpipeError("iou-mode points needs --points and --predicted-instances")
     if points.instance is None:
-        raise input_error(points.metadata.get("source", "points"), "has no instance column (the session has no labels)")
+        raise input_error(
+            points.metadata.get("source", "points"), "has no instance column (the session has no labels)"
+        )
     labels, _ = read_instances(predicted_instances, len(points))
-    return point_iou_pairs(points.instance, labels, gt["fruit_id"].to_numpy(np.int64),
-                           predicted["fruit_id"].to_numpy(np.int64))
+    return point_iou_pairs(
+        points.instance, labels, gt["fruit_id"].to_numpy(np.int64), predicted["fruit_id"].to_numpy(np.int64)
+    )

@@ -85,13 +85,15 @@ class PanopticEvaluator:
             rq = self.tp[cls] / denom if denom else 0.0
             out[name] = ClassScores(float(iou), float(rq), float(sq), float(sq * rq))
         per = list(out.values())
-        out["average"] = ClassScores(*(float(np.mean([getattr(s, k) for s in per]))
-                                       for k in ("iou", "rq", "sq", "pq")))
+        out["average"] = ClassScores(
+            *(float(np.mean([getattr(s, k) for s in per])) for k in ("iou", "rq", "sq", "pq"))
+        )
         return out
 
 
-def panoptic_scores(gt_instance: np.ndarray, pred_instance: np.ndarray,
-                    min_points: int = 20) -> dict[str, ClassScores]:
+def panoptic_scores(
+    gt_instance: np.ndarray, pred_instance: np.ndarray, min_points: int = 20
+) -> dict[str, ClassScores]:
     """Scores of one point set (see :class:`PanopticEvaluator`)."""
     ev = PanopticEvaluator(min_points=min_points)
     ev.add(gt_instance, pred_instance)
@@ -100,5 +102,7 @@ def panoptic_scores(gt_instance: np.ndarray, pred_instance: np.ndarray,
 
 def scores_rows(scores: dict[str, ClassScores], **keys: str) -> list[dict[str, object]]:
     """Rows ``{**keys, class, IoU, RQ, SQ, PQ}`` in percent, one per class and ``average``."""
-    return [{**keys, "class": name, "IoU": 100 * s.iou, "RQ": 100 * s.rq, "SQ": 100 * s.sq,
-             "PQ": 100 * s.pq} for name, s in scores.items()]
+    return [
+        {**keys, "class": name, "IoU": 100 * s.iou, "RQ": 100 * s.rq, "SQ": 100 * s.sq, "PQ": 100 * s.pq}
+        for name, s in scores.items()
+    ]

@@ -53,8 +53,9 @@ def _ratio(num: float, den: float) -> float:
     return float(num) / float(den) if den > 0 else 0.0
 
 
-def pair_labels(previous_ids: np.ndarray, truth: np.ndarray, chosen: np.ndarray,
-                missed: np.ndarray, protocol: str) -> tuple[np.ndarray, np.ndarray]:
+def pair_labels(
+    previous_ids: np.ndarray, truth: np.ndarray, chosen: np.ndarray, missed: np.ndarray, protocol: str
+) -> tuple[np.ndarray, np.ndarray]:
     """Rows of (gt, pred) for one pair.
 
     ``truth``: per current fruit, the ground-truth id of session t it stands for (0 for a
@@ -76,8 +77,9 @@ def pair_labels(previous_ids: np.ndarray, truth: np.ndarray, chosen: np.ndarray,
     return gt, pred
 
 
-def score_rows(keys: dict[str, str], previous_ids: np.ndarray, truth: np.ndarray,
-               chosen: np.ndarray, missed: np.ndarray) -> pd.DataFrame:
+def score_rows(
+    keys: dict[str, str], previous_ids: np.ndarray, truth: np.ndarray, chosen: np.ndarray, missed: np.ndarray
+) -> pd.DataFrame:
     """One row per protocol with counts and F1 scores in percent."""
     rows = []
     for protocol in PROTOCOLS:
@@ -98,23 +100,32 @@ def chosen_previous(fruit_ids: np.ndarray, matches: pd.DataFrame) -> np.ndarray:
     if len(match_ids) != len(fruit_ids) or not np.array_equal(np.sort(match_ids), np.sort(fruit_ids)):
         extra = np.setdiff1d(match_ids, fruit_ids)
         absent = np.setdiff1d(fruit_ids, match_ids)
-        raise ValueError(f"matches do not cover the current fruit table ({len(absent)} fruit without a row, "
-                         f"{len(extra)} rows for unknown fruit)")
+        raise ValueError(
+            f"matches do not cover the current fruit table ({len(absent)} fruit without a row, "
+            f"{len(extra)} rows for unknown fruit)"
+        )
     prev = matches["previous_fruit_id"].fillna(0).to_numpy(dtype=np.int64)
     order = np.argsort(match_ids)
     return prev[order][np.searchsorted(match_ids[order], fruit_ids)]
 
 
-def evaluate_ground_truth(keys: dict[str, str], previous_ids: np.ndarray, current_ids: np.ndarray,
-                          matches: pd.DataFrame) -> pd.DataFrame:
+def evaluate_ground_truth(
+    keys: dict[str, str], previous_ids: np.ndarray, current_ids: np.ndarray, matches: pd.DataFrame
+) -> pd.DataFrame:
     """Level ``GT``: the current side is the ground-truth fruit themselves (nothing missed)."""
     chosen = chosen_previous(current_ids, matches)
     return score_rows(keys, previous_ids, current_ids, chosen, np.zeros(0, dtype=np.int64))
 
 
-def evaluate_predicted(keys: dict[str, str], previous_ids: np.ndarray, gt_ids: np.ndarray,
-                       pred_ids: np.ndarray, iou_pairs: IouPairs, tau: float,
-                       matches: pd.DataFrame) -> pd.DataFrame:
+def evaluate_predicted(
+    keys: dict[str, str],
+    previous_ids: np.ndarray,
+    gt_ids: np.ndarray,
+    pred_ids: np.ndarray,
+    iou_pairs: IouPairs,
+    tau: float,
+    matches: pd.DataFrame,
+) -> pd.DataFrame:
     """Level tau: predictions tied to ground truth by IoU > tau, then scored.
 
     ``iou_pairs`` = (index into gt_ids, index into pred_ids, IoU) within session t.

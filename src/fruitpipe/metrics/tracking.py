@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import pandas as pd
 
+
 def score_tracks(gt_presence: pd.DataFrame, observed: pd.DataFrame, sessions: list[str]) -> dict[str, float]:
     """``gt_presence``: rows (session, gt_id) of GT fruit that exist; ``observed``: rows
     (session, gt_id, track_id) of tracks tied to a GT fruit (one row per GT fruit and session).
@@ -28,8 +29,13 @@ def score_tracks(gt_presence: pd.DataFrame, observed: pd.DataFrame, sessions: li
             whole += 1
         switches += sum(a != b for a, b in zip(observed_tracks, observed_tracks[1:]))
         gaps = [t is not None for t in tracks]
-        fragments += sum(1 for i in range(1, len(gaps) - 1)
-                         if gaps[i - 1] and not gaps[i] and any(gaps[i + 1:]))
+        fragments += sum(
+            1 for i in range(1, len(gaps) - 1) if gaps[i - 1] and not gaps[i] and any(gaps[i + 1 :])
+        )
     n = groups.ngroups
-    return {"gt_fruit": n, "whole_track_pct": 100.0 * whole / n if n else 0.0,
-            "id_switches": switches, "fragmentations": fragments}
+    return {
+        "gt_fruit": n,
+        "whole_track_pct": 100.0 * whole / n if n else 0.0,
+        "id_switches": switches,
+        "fragmentations": fragments,
+    }

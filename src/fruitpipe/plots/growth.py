@@ -19,8 +19,9 @@ def sample_tracks(fruits: pd.DataFrame, count: int, seed: int) -> list[int]:
         return []
     rng = np.random.default_rng(seed)
     # A random key breaks ties between equally long tracks, so the sample is spread along the row.
-    order = pd.DataFrame({"track_id": candidates.index, "length": candidates.to_numpy(),
-                          "key": rng.random(len(candidates))})
+    order = pd.DataFrame(
+        {"track_id": candidates.index, "length": candidates.to_numpy(), "key": rng.random(len(candidates))}
+    )
     chosen = order.sort_values(["length", "key"], ascending=[False, True], kind="stable").head(count)
     return sorted(int(t) for t in chosen["track_id"])
 
@@ -46,8 +47,10 @@ def plot_growth(fruits: pd.DataFrame, out: str | Path, count: int, seed: int) ->
         ripe_ax.set_ylim(0, 1)
         sessions = fruits.drop_duplicates("date").sort_values("date", kind="stable")
         for ax in (radius_ax, ripe_ax):
-            ax.set_xticks(pd.to_datetime(sessions["date"]),
-                          [f"{s}\n{d}" for s, d in zip(sessions["session"], sessions["date"])])
+            ax.set_xticks(
+                pd.to_datetime(sessions["date"]),
+                [f"{s}\n{d}" for s, d in zip(sessions["session"], sessions["date"])],
+            )
             ax.set_xlabel("session and scan date")
         radius_ax.legend(loc="upper left", fontsize=7, ncol=2, frameon=False)
     fig.suptitle(f"Growth of {len(tracks)} sampled tracks (of {fruits['track_id'].nunique()})")

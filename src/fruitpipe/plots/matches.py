@@ -30,12 +30,16 @@ def outcomes(truth_previous: np.ndarray, chosen: np.ndarray) -> np.ndarray:
     """Per current fruit: CM, MM, FM, FN or TN (the counts of :func:`fruitpipe.metrics.reid.reid_counts`)."""
     gt = np.asarray(truth_previous, dtype=np.int64)
     pred = np.asarray(chosen, dtype=np.int64)
-    return np.select([(gt != 0) & (pred == gt), (gt != 0) & (pred != 0), (gt == 0) & (pred != 0), gt != 0],
-                     ["CM", "MM", "FM", "FN"], default="TN")
+    return np.select(
+        [(gt != 0) & (pred == gt), (gt != 0) & (pred != 0), (gt == 0) & (pred != 0), gt != 0],
+        ["CM", "MM", "FM", "FN"],
+        default="TN",
+    )
 
 
-def decisions(previous_ids: np.ndarray, current: pd.DataFrame, truth: np.ndarray,
-              matches: pd.DataFrame) -> pd.DataFrame:
+def decisions(
+    previous_ids: np.ndarray, current: pd.DataFrame, truth: np.ndarray, matches: pd.DataFrame
+) -> pd.DataFrame:
     """One row per current fruit: its chosen and true previous id (0 = none) and the outcome.
 
     ``truth``: per current fruit, the ground-truth id of its own session it stands for (0 = none).
@@ -43,8 +47,14 @@ def decisions(previous_ids: np.ndarray, current: pd.DataFrame, truth: np.ndarray
     ids = current["fruit_id"].to_numpy(np.int64)
     chosen = chosen_previous(ids, matches)
     true_previous, _ = pair_labels(previous_ids, truth, chosen, np.zeros(0, np.int64), "reference")
-    return pd.DataFrame({"fruit_id": ids, "chosen": chosen, "true_previous": true_previous,
-                         "outcome": outcomes(true_previous, chosen)})
+    return pd.DataFrame(
+        {
+            "fruit_id": ids,
+            "chosen": chosen,
+            "true_previous": true_previous,
+            "outcome": outcomes(true_previous, chosen),
+        }
+    )
 
 
 @dataclass(frozen=True)
@@ -60,9 +70,17 @@ class Section:
         return lo, hi
 
 
-def plot_matches(previous: pd.DataFrame, current: pd.DataFrame, decided: pd.DataFrame, out: str | Path,
-                 title: str, section: Section, points_xyz: np.ndarray | None = None,
-                 points_rgb: np.ndarray | None = None, max_points: int = 150_000) -> None:
+def plot_matches(
+    previous: pd.DataFrame,
+    current: pd.DataFrame,
+    decided: pd.DataFrame,
+    out: str | Path,
+    title: str,
+    section: Section,
+    points_xyz: np.ndarray | None = None,
+    points_rgb: np.ndarray | None = None,
+    max_points: int = 150_000,
+) -> None:
     """Write the top-down match picture of one session pair."""
     every_x = np.concatenate([current["x"].to_numpy(float), previous["x"].to_numpy(float)])
     if len(every_x) == 0 and points_xyz is not None and len(points_xyz):
@@ -81,12 +99,27 @@ def plot_matches(previous: pd.DataFrame, current: pd.DataFrame, decided: pd.Data
     ax.grid(False)
     if points_xyz is not None and len(points_xyz):
         _draw_points(ax, points_xyz, points_rgb, (lo - margin, hi + margin, y_lo, y_hi), max_points)
-    ax.add_collection(PatchCollection([Circle((x, y), r) for x, y, r in prev[["x", "y", "radius"]].to_numpy()],
-                                      facecolor="none", edgecolor="#6e6e6e", linewidth=1.0, linestyle="--",
-                                      zorder=3))
+    ax.add_collection(
+        PatchCollection(
+            [Circle((x, y), r) for x, y, r in prev[["x", "y", "radius"]].to_numpy()],
+            facecolor="none",
+            edgecolor="#6e6e6e",
+            linewidth=1.0,
+            linestyle="--",
+            zorder=3,
+        )
+    )
     colours = np.clip(cur[["red", "green", "blue"]].to_numpy(float) / 255.0, 0, 1)
-    ax.add_collection(PatchCollection([Circle((x, y), r) for x, y, r in cur[["x", "y", "radius"]].to_numpy()],
-                                      facecolor=colours, edgecolor="black", linewidth=0.6, alpha=0.9, zorder=4))
+    ax.add_collection(
+        PatchCollection(
+            [Circle((x, y), r) for x, y, r in cur[["x", "y", "radius"]].to_numpy()],
+            facecolor=colours,
+            edgecolor="black",
+            linewidth=0.6,
+            alpha=0.9,
+            zorder=4,
+        )
+    )
     where = previous.set_index("fruit_id")[["x", "y"]]
     mine = decided.set_index("fruit_id").loc[cur["fruit_id"].to_numpy(np.int64)]
     start = cur[["x", "y"]].to_numpy(float)
@@ -96,15 +129,28 @@ def plot_matches(previous: pd.DataFrame, current: pd.DataFrame, decided: pd.Data
         section_counts[outcome] = int(chosen_rows.sum())
         if outcome == "TN":
             tn = cur[chosen_rows]
-            ax.add_collection(PatchCollection(
-                [Circle((x, y), r * 1.35) for x, y, r in tn[["x", "y", "radius"]].to_numpy()],
-                facecolor="none", edgecolor=OUTCOME_COLOURS["TN"], linewidth=2.0, zorder=5))
+            ax.add_collection(
+                PatchCollection(
+                    [Circle((x, y), r * 1.35) for x, y, r in tn[["x", "y", "radius"]].to_numpy()],
+                    facecolor="none",
+                    edgecolor=OUTCOME_COLOURS["TN"],
+                    linewidth=2.0,
+                    zorder=5,
+                )
+            )
             continue
         target = mine["true_previous" if outcome == "FN" else "chosen"].to_numpy(np.int64)[chosen_rows]
         ends = where.reindex(target).to_numpy(float)
         segments = np.stack([start[chosen_rows], ends], axis=1)
-        ax.add_collection(LineCollection(segments, colors=OUTCOME_COLOURS[outcome], linewidths=2.2,
-                                         linestyles=":" if outcome == "FN" else "-", zorder=6))
+        ax.add_collection(
+            LineCollection(
+                segments,
+                colors=OUTCOME_COLOURS[outcome],
+                linewidths=2.2,
+                linestyles=":" if outcome == "FN" else "-",
+                zorder=6,
+            )
+        )
         ax.scatter(ends[:, 0], ends[:, 1], s=10, color=OUTCOME_COLOURS[outcome], zorder=7)
     ax.set_xlim(lo - margin, hi + margin)
     ax.set_ylim(y_lo, y_hi)
@@ -112,21 +158,55 @@ def plot_matches(previous: pd.DataFrame, current: pd.DataFrame, decided: pd.Data
     ax.set_xlabel("along the row, x (m)")
     ax.set_ylabel("across the row, y (m)")
     totals = reid_counts(decided["true_previous"].to_numpy(), decided["chosen"].to_numpy())
-    handles = [Line2D([], [], color=OUTCOME_COLOURS[o], linewidth=2.2, linestyle=":" if o == "FN" else "-",
-                      marker="o" if o == "TN" else None, markerfacecolor="none", markersize=9,
-                      label=f"{OUTCOME_LABELS[o]}: {section_counts[o]} here / {totals[o]} in all")
-               for o in OUTCOMES]
-    handles += [Line2D([], [], color="#6e6e6e", linestyle="--", marker="o", markerfacecolor="none", linewidth=0,
-                       markersize=9, label="previous session fruit (ground truth)"),
-                Line2D([], [], color="black", marker="o", markerfacecolor="#c0504d", linewidth=0, markersize=9,
-                       label="current fruit (its mean colour)")]
+    handles = [
+        Line2D(
+            [],
+            [],
+            color=OUTCOME_COLOURS[o],
+            linewidth=2.2,
+            linestyle=":" if o == "FN" else "-",
+            marker="o" if o == "TN" else None,
+            markerfacecolor="none",
+            markersize=9,
+            label=f"{OUTCOME_LABELS[o]}: {section_counts[o]} here / {totals[o]} in all",
+        )
+        for o in OUTCOMES
+    ]
+    handles += [
+        Line2D(
+            [],
+            [],
+            color="#6e6e6e",
+            linestyle="--",
+            marker="o",
+            markerfacecolor="none",
+            linewidth=0,
+            markersize=9,
+            label="previous session fruit (ground truth)",
+        ),
+        Line2D(
+            [],
+            [],
+            color="black",
+            marker="o",
+            markerfacecolor="#c0504d",
+            linewidth=0,
+            markersize=9,
+            label="current fruit (its mean colour)",
+        ),
+    ]
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False, fontsize=8)
     ax.set_title(f"{title}\nsection x = {lo:.2f} … {hi:.2f} m, seen from above")
     save_png(fig, out)
 
 
-def _draw_points(ax: object, xyz: np.ndarray, rgb: np.ndarray | None, box: tuple[float, float, float, float],
-                 max_points: int) -> None:
+def _draw_points(
+    ax: object,
+    xyz: np.ndarray,
+    rgb: np.ndarray | None,
+    box: tuple[float, float, float, float],
+    max_points: int,
+) -> None:
     """The scan in the box, highest points drawn last (a view from above), an even subsample."""
     x0, x1, y0, y1 = box
     keep = (xyz[:, 0] >= x0) & (xyz[:, 0] <= x1) & (xyz[:, 1] >= y0) & (xyz[:, 1] <= y1)
@@ -135,5 +215,6 @@ def _draw_points(ax: object, xyz: np.ndarray, rgb: np.ndarray | None, box: tuple
         index = index[np.linspace(0, len(index) - 1, max_points).astype(np.int64)]
     index = index[np.argsort(xyz[index, 2], kind="stable")]
     colour = "#9a9a9a" if rgb is None else np.asarray(rgb, float)[index] / 255.0
-    ax.scatter(xyz[index, 0], xyz[index, 1], s=1.5, c=colour, alpha=0.5, linewidths=0, zorder=1,
-               rasterized=True)
+    ax.scatter(
+        xyz[index, 0], xyz[index, 1], s=1.5, c=colour, alpha=0.5, linewidths=0, zorder=1, rasterized=True
+    )

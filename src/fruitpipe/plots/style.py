@@ -37,8 +37,14 @@ OUTCOME_LABELS = {
 }
 
 RC = {
-    "font.size": 10, "axes.titlesize": 11, "axes.labelsize": 10, "legend.fontsize": 9,
-    "axes.grid": True, "grid.alpha": 0.3, "axes.spines.top": False, "axes.spines.right": False,
+    "font.size": 10,
+    "axes.titlesize": 11,
+    "axes.labelsize": 10,
+    "legend.fontsize": 9,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
 }
 matplotlib.rcParams.update(RC)
 
@@ -71,8 +77,17 @@ def new_figure(width: float, height: float, **subplots: object) -> tuple[Figure,
 def placeholder(ax: object, message: str) -> None:
     """An empty panel that says why it is empty."""
     ax.set_axis_off()
-    ax.text(0.5, 0.5, message, ha="center", va="center", fontsize=11, color="#555555",
-            wrap=True, transform=ax.transAxes)
+    ax.text(
+        0.5,
+        0.5,
+        message,
+        ha="center",
+        va="center",
+        fontsize=11,
+        color="#555555",
+        wrap=True,
+        transform=ax.transAxes,
+    )
 
 
 def save_png(fig: Figure, path: str | Path) -> None:

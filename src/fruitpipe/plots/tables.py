@@ -41,19 +41,29 @@ def table_html(frame: pd.DataFrame, title: str, note: str = "", decimals: int = 
     """One HTML page holding ``frame`` (all rows, columns in file order)."""
     text = {c for c in frame.columns if not pd.api.types.is_numeric_dtype(frame[c])}
     digits = [column_decimals(frame[c], decimals) for c in frame.columns]
-    head = "".join(f'<th class="{"text" if c in text else "num"}">{html.escape(str(c))}</th>'
-                   for c in frame.columns)
+    head = "".join(
+        f'<th class="{"text" if c in text else "num"}">{html.escape(str(c))}</th>' for c in frame.columns
+    )
     body = "\n".join(
-        "<tr>" + "".join(f'<td class="{"text" if c in text else "num"}">{html.escape(format_cell(v, d))}</td>'
-                         for c, v, d in zip(frame.columns, row, digits)) + "</tr>"
-        for row in frame.itertuples(index=False, name=None))
-    empty = "" if len(frame) else "<p class=\"note\">The table has no rows.</p>"
-    return (f"<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{html.escape(title)}</title>"
-            f"<style>{STYLE}</style></head><body>\n<h2>{html.escape(title)}</h2>\n"
-            + (f"<p class=\"note\">{html.escape(note)}</p>\n" if note else "")
-            + f"<table><thead><tr>{head}</tr></thead><tbody>\n{body}\n</tbody></table>{empty}\n</body></html>\n")
+        "<tr>"
+        + "".join(
+            f'<td class="{"text" if c in text else "num"}">{html.escape(format_cell(v, d))}</td>'
+            for c, v, d in zip(frame.columns, row, digits)
+        )
+        + "</tr>"
+        for row in frame.itertuples(index=False, name=None)
+    )
+    empty = "" if len(frame) else '<p class="note">The table has no rows.</p>'
+    return (
+        f'<!doctype html>\n<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>'
+        f"<style>{STYLE}</style></head><body>\n<h2>{html.escape(title)}</h2>\n"
+        + (f'<p class="note">{html.escape(note)}</p>\n' if note else "")
+        + f"<table><thead><tr>{head}</tr></thead><tbody>\n{body}\n</tbody></table>{empty}\n</body></html>\n"
+    )
 
 
-def write_table_html(frame: pd.DataFrame, out: str | Path, title: str, note: str = "", decimals: int = 2) -> None:
+def write_table_html(
+    frame: pd.DataFrame, out: str | Path, title: str, note: str = "", decimals: int = 2
+) -> None:
     with atomic_path(out) as tmp:
         tmp.write_text(table_html(frame, title, note, decimals), encoding="utf-8")

@@ -40,9 +40,11 @@ class SessionFruits:
     supports: list[Support]
     summary: np.ndarray | None = None
 
-    def take(self, index: np.ndarray) -> "SessionFruits":
+    def take(self, index: np.ndarray) -> SessionFruits:
         summary = None if self.summary is None else self.summary[index]
-        return SessionFruits(self.fruit_id[index], self.centres[index], [self.supports[i] for i in index], summary)
+        return SessionFruits(
+            self.fruit_id[index], self.centres[index], [self.supports[i] for i in index], summary
+        )
 
     def __len__(self) -> int:
         return len(self.fruit_id)
@@ -90,8 +92,12 @@ def split_along_row(pair: Pair, val_fraction: float) -> tuple[Pair, Pair]:
     cut = np.quantile(pair.current.centres @ axis, 1.0 - val_fraction)
     parts = []
     for side in (np.less, np.greater_equal):
-        parts.append(Pair(pair.previous.take(np.flatnonzero(side(pair.previous.centres @ axis, cut))),
-                          pair.current.take(np.flatnonzero(side(pair.current.centres @ axis, cut)))))
+        parts.append(
+            Pair(
+                pair.previous.take(np.flatnonzero(side(pair.previous.centres @ axis, cut))),
+                pair.current.take(np.flatnonzero(side(pair.current.centres @ axis, cut))),
+            )
+        )
     return parts[0], parts[1]
 
 
@@ -110,7 +116,7 @@ class MotionModel:
     summary_ratio: np.ndarray | None
 
     @classmethod
-    def observed(cls, pairs: list[Pair], radius: float) -> "MotionModel | None":
+    def observed(cls, pairs: list[Pair], radius: float) -> MotionModel | None:
         """Samples from the true matches of ``pairs``; None when there are none."""
         moves, growth, ratios = [], [], []
         for pair in pairs:
@@ -146,7 +152,7 @@ def self_pair(fruits: SessionFruits, motion: MotionModel, rng: np.random.Generat
     before, now = [], []
     for support, factor in zip(fruits.supports, motion.growth[draw]):
         order = rng.permutation(len(support.offsets))
-        half, rest = order[: len(order) // 2], order[len(order) // 2:]
+        half, rest = order[: len(order) // 2], order[len(order) // 2 :]
         before.append(Support(support.offsets[half], support.rgb[half]))
         now.append(Support((support.offsets[rest] * factor).astype(np.float32), support.rgb[rest]))
     summary_before = summary_now = None
@@ -154,8 +160,10 @@ def self_pair(fruits: SessionFruits, motion: MotionModel, rng: np.random.Generat
         summary_before = fruits.summary.copy()
         summary_now = (fruits.summary * motion.summary_ratio[draw]).astype(np.float32)
         summary_now[:, 2:5] = np.clip(summary_now[:, 2:5], 0.0, 255.0)
-    return Pair(SessionFruits(fruits.fruit_id, fruits.centres, before, summary_before),
-                SessionFruits(fruits.fruit_id, fruits.centres + motion.moves[draw], now, summary_now))
+    return Pair(
+        SessionFruits(fruits.fruit_id, fruits.centres, before, summary_before),
+        SessionFruits(fruits.fruit_id, fruits.centres + motion.moves[draw], now, summary_now),
+    )
 
 
 def sample_window(pair: Pair, n_fruit: int, margin: float, rng: np.random.Generator) -> Pair:
@@ -170,7 +178,7 @@ def sample_window(pair: Pair, n_fruit: int, margin: float, rng: np.random.Genera
     along = pair.current.centres @ axis
     order = np.argsort(along, kind="stable")
     start = int(rng.integers(0, len(order) - n_fruit + 1))
-    chosen = np.sort(order[start:start + n_fruit])
+    chosen = np.sort(order[start : start + n_fruit])
     lo, hi = along[chosen].min() - margin, along[chosen].max() + margin
     prev_along = pair.previous.centres @ axis
     keep_prev = np.flatnonzero((prev_along >= lo) & (prev_along <= hi))
@@ -186,15 +194,18 @@ def _random_rotation(max_deg: float, rng: np.random.Generator) -> np.ndarray:
     return rz @ ry @ rx
 
 
-def augment_support(support: Support, aug: Augmentation, rng: np.random.Generator,
-                    light: np.ndarray | None = None) -> Support:
+def augment_support(
+    support: Support, aug: Augmentation, rng: np.random.Generator, light: np.ndarray | None = None
+) -> Support:
     """Rotate about the centre, jitter xyz per point, relight, shift and jitter colour.
 
     ``light`` (3,) multiplies the colours: the session's illumination, drawn once per
     session by :func:`augment_pair` so colours within a session stay comparable.
     """
     rot = _random_rotation(aug.rotation_deg, rng).astype(np.float32)
-    offsets = support.offsets @ rot.T + rng.normal(0, aug.xyz_jitter, support.offsets.shape).astype(np.float32)
+    offsets = support.offsets @ rot.T + rng.normal(0, aug.xyz_jitter, support.offsets.shape).astype(
+        np.float32
+    )
     shift = rng.normal(0, aug.colour_jitter, (1, 3))
     rgb = support.rgb * (1.0 if light is None else light) + shift
     rgb = rgb + rng.normal(0, aug.colour_jitter / 2, support.rgb.shape)
@@ -216,6 +227,7 @@ def augment_pair(pair: Pair, aug: Augmentation, rng: np.random.Generator) -> Pai
     set (dropped previous fruit leave current ones without a match), and the matcher must
     work across that range, not at one rate.
     """
+
     def perturb(fruits: SessionFruits, max_dropout: float) -> SessionFruits:
         dropout = rng.uniform(0.0, max_dropout)
         keep = np.flatnonzero(rng.random(len(fruits)) >= dropout)
@@ -225,7 +237,11 @@ def augment_pair(pair: Pair, aug: Augmentation, rng: np.random.Generator) -> Pai
         centres = kept.centres + rng.normal(0, aug.centre_noise, kept.centres.shape)
         light = session_light(aug, rng)
         summary = None if kept.summary is None else relit(kept.summary, light)
-        return replace(kept, centres=centres, supports=[augment_support(s, aug, rng, light) for s in kept.supports],
-                       summary=summary)
+        return replace(
+            kept,
+            centres=centres,
+            supports=[augment_support(s, aug, rng, light) for s in kept.supports],
+            summary=summary,
+        )
 
     return Pair(perturb(pair.previous, aug.dropout_previous), perturb(pair.current, aug.dropout_current))

@@ -35,18 +35,25 @@ class DescriptorTable:
         return len(self.fruit_id)
 
 
-def write_descriptors(path: str | Path, table: DescriptorTable, metadata: dict[str, str] | None = None) -> None:
+def write_descriptors(
+    path: str | Path, table: DescriptorTable, metadata: dict[str, str] | None = None
+) -> None:
     """Write atomically; the descriptor width is stored in the list type."""
     k, width = table.descriptors.shape
     flat = pa.array(np.ascontiguousarray(table.descriptors, dtype=np.float32).ravel())
-    arrow = pa.table({
-        "fruit_id": pa.array(table.fruit_id.astype(np.uint32)),
-        "x": pa.array(table.centres[:, 0].astype(np.float64)),
-        "y": pa.array(table.centres[:, 1].astype(np.float64)),
-        "z": pa.array(table.centres[:, 2].astype(np.float64)),
-        **{name: pa.array(table.summary[:, i].astype(np.float32)) for i, name in enumerate(SUMMARY_COLUMNS)},
-        "descriptor": pa.FixedSizeListArray.from_arrays(flat, width),
-    })
+    arrow = pa.table(
+        {
+            "fruit_id": pa.array(table.fruit_id.astype(np.uint32)),
+            "x": pa.array(table.centres[:, 0].astype(np.float64)),
+            "y": pa.array(table.centres[:, 1].astype(np.float64)),
+            "z": pa.array(table.centres[:, 2].astype(np.float64)),
+            **{
+                name: pa.array(table.summary[:, i].astype(np.float32))
+                for i, name in enumerate(SUMMARY_COLUMNS)
+            },
+            "descriptor": pa.FixedSizeListArray.from_arrays(flat, width),
+        }
+    )
     meta = {f"fruitpipe.{key}": str(value) for key, value in (metadata or {}).items()}
     meta["fruitpipe.descriptor_dim"] = str(width)
     arrow = arrow.replace_schema_metadata(meta)

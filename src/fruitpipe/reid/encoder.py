@@ -8,7 +8,7 @@ RGB in [0, 1] and the centred xyz divided by the support radius (so in [-1, 1]).
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -30,16 +30,24 @@ class FruitEncoder(nn.Module):
         channels = list(channels)
         self.descriptor_dim = channels[-1]
         self.stem = nn.Sequential(
-            spnn.SubMConv3d(IN_CHANNELS, channels[0], kernel_size=3), spnn.BatchNorm(channels[0]), spnn.ReLU(),
-            spnn.SubMConv3d(channels[0], channels[0], kernel_size=3), spnn.BatchNorm(channels[0]), spnn.ReLU(),
+            spnn.SubMConv3d(IN_CHANNELS, channels[0], kernel_size=3),
+            spnn.BatchNorm(channels[0]),
+            spnn.ReLU(),
+            spnn.SubMConv3d(channels[0], channels[0], kernel_size=3),
+            spnn.BatchNorm(channels[0]),
+            spnn.ReLU(),
         )
         blocks = []
         for c_in, c_out in zip(channels[:-1], channels[1:]):
-            blocks.append(nn.Sequential(
-                spnn.SparseConv3d(c_in, c_in, kernel_size=2, stride=2), spnn.BatchNorm(c_in), spnn.ReLU(),
-                spnn.ResidualBlock(c_in, c_out, kernel_size=3),
-                spnn.ResidualBlock(c_out, c_out, kernel_size=3),
-            ))
+            blocks.append(
+                nn.Sequential(
+                    spnn.SparseConv3d(c_in, c_in, kernel_size=2, stride=2),
+                    spnn.BatchNorm(c_in),
+                    spnn.ReLU(),
+                    spnn.ResidualBlock(c_in, c_out, kernel_size=3),
+                    spnn.ResidualBlock(c_out, c_out, kernel_size=3),
+                )
+            )
         self.blocks = nn.Sequential(*blocks)
 
     def forward(self, x: SparseTensor) -> torch.Tensor:
@@ -60,16 +68,23 @@ def supports_to_sparse(supports: Sequence[Support], radius: float, voxel_size: f
         xyz.append(offsets)
         feats.append(np.concatenate([rgb, offsets / radius], axis=1))
         batch.append(np.full(len(offsets), i, dtype=np.int64))
-    st, _ = voxelize(torch.from_numpy(np.concatenate(xyz)), torch.from_numpy(np.concatenate(feats)),
-                     voxel_size, torch.from_numpy(np.concatenate(batch)))
+    st, _ = voxelize(
+        torch.from_numpy(np.concatenate(xyz)),
+        torch.from_numpy(np.concatenate(feats)),
+        voxel_size,
+        torch.from_numpy(np.concatenate(batch)),
+    )
     return st
 
 
-def encode_supports(encoder: FruitEncoder, supports: Sequence[Support], radius: float, voxel_size: float,
-                    chunk: int) -> torch.Tensor:
+def encode_supports(
+    encoder: FruitEncoder, supports: Sequence[Support], radius: float, voxel_size: float, chunk: int
+) -> torch.Tensor:
     """Descriptors (len(supports), z), encoding ``chunk`` fruit at a time to bound memory."""
     if not supports:
         return torch.zeros(0, encoder.descriptor_dim)
-    parts = [encoder(supports_to_sparse(supports[i:i + chunk], radius, voxel_size))
-             for i in range(0, len(supports), chunk)]
+    parts = [
+        encoder(supports_to_sparse(supports[i : i + chunk], radius, voxel_size))
+        for i in range(0, len(supports), chunk)
+    ]
     return torch.cat(parts)

@@ -12,8 +12,9 @@ from fruitpipe.reid.model import ReidModel
 from fruitpipe.reid.support import Support, extract_supports
 
 
-def describe(model: ReidModel, xyz: np.ndarray, rgb: np.ndarray, centres: np.ndarray, seed: int,
-             chunk: int = 64) -> np.ndarray:
+def describe(
+    model: ReidModel, xyz: np.ndarray, rgb: np.ndarray, centres: np.ndarray, seed: int, chunk: int = 64
+) -> np.ndarray:
     """Descriptors (K, z) float32 of the fruit at ``centres`` in a scan (xyz, rgb)."""
     cfg = model.support
     supports = extract_supports(xyz, rgb, centres, cfg.radius, cfg.max_points, seed)
@@ -24,14 +25,22 @@ def encode(model: ReidModel, supports: list[Support], chunk: int = 64) -> np.nda
     """Descriptors of ready-made support clouds, in eval mode without gradients."""
     model.eval()
     with torch.no_grad():
-        return encode_supports(model.encoder, supports, model.support.radius, model.support.voxel_size,
-                               chunk).numpy().astype(np.float32)
+        return (
+            encode_supports(model.encoder, supports, model.support.radius, model.support.voxel_size, chunk)
+            .numpy()
+            .astype(np.float32)
+        )
 
 
-def match(model: ReidModel, current_desc: np.ndarray, current_xyz: np.ndarray,
-          previous_desc: np.ndarray, previous_xyz: np.ndarray,
-          current_summary: np.ndarray | None = None,
-          previous_summary: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def match(
+    model: ReidModel,
+    current_desc: np.ndarray,
+    current_xyz: np.ndarray,
+    previous_desc: np.ndarray,
+    previous_xyz: np.ndarray,
+    current_summary: np.ndarray | None = None,
+    previous_summary: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Greedy batch matching of current to previous fruit.
 
     The summaries (K, 5) (:mod:`fruitpipe.reid.summary`) are needed by a model trained with

@@ -31,8 +31,12 @@ class LossTerms:
     col: float
 
 
-def matching_loss(logits: torch.Tensor, target: torch.Tensor, injective_weight: float = 0.08,
-                  no_match_weight: float | None = None) -> LossTerms:
+def matching_loss(
+    logits: torch.Tensor,
+    target: torch.Tensor,
+    injective_weight: float = 0.08,
+    no_match_weight: float | None = None,
+) -> LossTerms:
     """Loss for logits (A, B+1) and target columns (A,) (0 = no match, j+1 = candidate j).
 
     Queries whose true candidate is masked (logit −inf: it moved farther than the match

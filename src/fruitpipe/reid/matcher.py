@@ -63,8 +63,12 @@ class AttentionMatcher(nn.Module):
         self.embed = nn.Linear(row, config.model_dim)
         self.embed_norm = nn.BatchNorm1d(config.model_dim)
         self.attention = nn.TransformerEncoderLayer(
-            config.model_dim, config.heads, dim_feedforward=config.ff_dim,
-            dropout=config.dropout, batch_first=True)
+            config.model_dim,
+            config.heads,
+            dim_feedforward=config.ff_dim,
+            dropout=config.dropout,
+            batch_first=True,
+        )
         self.head_norm = nn.BatchNorm1d(config.model_dim)
         self.head = nn.Linear(config.model_dim, 1)
         # softplus(0.5413) == 1.0 until :meth:`init_prior` fits it to the training motion.
@@ -86,7 +90,7 @@ class AttentionMatcher(nn.Module):
         """
         if self.prior_weight is None:
             return
-        beta = self.config.match_radius ** 2 / (2.0 * max(motion_variance, 1e-8))
+        beta = self.config.match_radius**2 / (2.0 * max(motion_variance, 1e-8))
         with torch.no_grad():
             self.prior_weight.copy_(_inverse_softplus(torch.tensor(beta, dtype=torch.float64)).float())
 
@@ -113,9 +117,15 @@ class AttentionMatcher(nn.Module):
         """The current weight β of the spatial prior (None when the prior is off)."""
         return None if self.prior_weight is None else float(F.softplus(self.prior_weight.detach()))
 
-    def forward(self, query_desc: torch.Tensor, query_xyz: torch.Tensor,
-                cand_desc: torch.Tensor, cand_xyz: torch.Tensor,
-                query_summary: torch.Tensor | None = None, cand_summary: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(
+        self,
+        query_desc: torch.Tensor,
+        query_xyz: torch.Tensor,
+        cand_desc: torch.Tensor,
+        cand_xyz: torch.Tensor,
+        query_summary: torch.Tensor | None = None,
+        cand_summary: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """Score queries (A, z) at centres (A, 3) against candidates (B, z) at (B, 3).
 
         ``query_summary`` (A, 5) and ``cand_summary`` (B, 5) are the fruit summaries, needed
@@ -157,7 +167,7 @@ class AttentionMatcher(nn.Module):
             near_dist = torch.gather(dist, 1, order) / cfg.match_radius
             penalty = penalty + F.softplus(self.prior_weight) * near_dist.square()
         if self.summary_weight is not None:
-            change = summary_rows[..., 2 * FEATURES:] - self.summary_centre
+            change = summary_rows[..., 2 * FEATURES :] - self.summary_centre
             capped = torch.minimum(change.square(), self.summary_cap)
             penalty = penalty + (F.softplus(self.summary_weight) * capped).sum(-1)
         if k:

@@ -6,8 +6,8 @@ with the radius and voxel size the model was trained on.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import torch
 from torch import nn
@@ -24,11 +24,14 @@ FORMAT = "fruitpipe-matcher-2"
 class ReidModel(nn.Module):
     """Descriptor encoder and attention matcher, trained together."""
 
-    def __init__(self, support: SupportConfig, matcher: MatcherConfig,
-                 channels: Sequence[int] = DEFAULT_CHANNELS) -> None:
+    def __init__(
+        self, support: SupportConfig, matcher: MatcherConfig, channels: Sequence[int] = DEFAULT_CHANNELS
+    ) -> None:
         super().__init__()
         if channels[-1] != matcher.descriptor_dim:
-            raise ValueError(f"encoder ends with {channels[-1]} channels, matcher expects {matcher.descriptor_dim}")
+            raise ValueError(
+                f"encoder ends with {channels[-1]} channels, matcher expects {matcher.descriptor_dim}"
+            )
         self.support = support
         self.channels = list(channels)
         self.encoder = FruitEncoder(channels)
@@ -60,8 +63,9 @@ def load_model(path: str | Path) -> tuple[ReidModel, dict]:
         raise input_error(path, f"not a readable matcher model ({exc.__class__.__name__})") from exc
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise input_error(path, f"not a matcher model (expected format {FORMAT})")
-    model = ReidModel(SupportConfig(**payload["support"]), MatcherConfig(**payload["matcher"]),
-                      payload["channels"])
+    model = ReidModel(
+        SupportConfig(**payload["support"]), MatcherConfig(**payload["matcher"]), payload["channels"]
+    )
     model.load_state_dict(payload["state_dict"])
     model.eval()
     return model, payload["info"]

@@ -18,7 +18,9 @@ def encoding_width(num_frequencies: int) -> int:
     return 3 + 6 * num_frequencies
 
 
-def positional_encoding(offsets: torch.Tensor, num_frequencies: int, scale: float, out_dim: int) -> torch.Tensor:
+def positional_encoding(
+    offsets: torch.Tensor, num_frequencies: int, scale: float, out_dim: int
+) -> torch.Tensor:
     """Encode ``offsets`` (..., 3) in metres as (..., out_dim) features.
 
     The first :func:`encoding_width` channels hold ``[p, sin(2^k π p), cos(2^k π p)]`` with

@@ -31,12 +31,15 @@ def fruit_summary(fruits: pd.DataFrame) -> np.ndarray:
 def summary_features(summary: torch.Tensor) -> torch.Tensor:
     """(..., 5) summaries -> (..., 4): log radius / 1 cm, log point count, (R−G)/(R+G), (G−B)/(G+B)."""
     radius, count, red, green, blue = summary.unbind(-1)
-    return torch.stack([
-        torch.log(radius.clamp_min(1e-3) / 0.01),
-        torch.log1p(count.clamp_min(0.0)) / 5.0,
-        (red - green) / (red + green).clamp_min(1.0),
-        (green - blue) / (green + blue).clamp_min(1.0),
-    ], dim=-1)
+    return torch.stack(
+        [
+            torch.log(radius.clamp_min(1e-3) / 0.01),
+            torch.log1p(count.clamp_min(0.0)) / 5.0,
+            (red - green) / (red + green).clamp_min(1.0),
+            (green - blue) / (green + blue).clamp_min(1.0),
+        ],
+        dim=-1,
+    )
 
 
 def pair_features(query: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor:

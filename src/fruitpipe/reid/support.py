@@ -22,8 +22,9 @@ class Support:
     rgb: np.ndarray  # float32 in [0, 1]
 
 
-def extract_supports(xyz: np.ndarray, rgb: np.ndarray, centres: np.ndarray, radius: float,
-                     max_points: int, seed: int) -> list[Support]:
+def extract_supports(
+    xyz: np.ndarray, rgb: np.ndarray, centres: np.ndarray, radius: float, max_points: int, seed: int
+) -> list[Support]:
     """Support of every centre (K, 3) in the scan ``xyz`` (N, 3) / ``rgb`` (N, 3) uint8."""
     if len(centres) == 0:
         return []
@@ -34,8 +35,10 @@ def extract_supports(xyz: np.ndarray, rgb: np.ndarray, centres: np.ndarray, radi
         members = np.asarray(members, dtype=np.int64)
         if len(members) > max_points:
             members = np.sort(rng.choice(members, size=max_points, replace=False))
-        supports.append(Support(
-            offsets=(xyz[members] - centre).astype(np.float32),
-            rgb=rgb[members].astype(np.float32) / 255.0,
-        ))
+        supports.append(
+            Support(
+                offsets=(xyz[members] - centre).astype(np.float32),
+                rgb=rgb[members].astype(np.float32) / 255.0,
+            )
+        )
     return supports

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import copy
 import time
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -43,8 +43,15 @@ def validation_counts(model: ReidModel, pairs: Sequence[Pair]) -> dict[str, int]
     for pair in pairs:
         prev_desc = encode(model, pair.previous.supports)
         cur_desc = encode(model, pair.current.supports)
-        choice, _ = match(model, cur_desc, pair.current.centres, prev_desc, pair.previous.centres,
-                          pair.current.summary, pair.previous.summary)
+        choice, _ = match(
+            model,
+            cur_desc,
+            pair.current.centres,
+            prev_desc,
+            pair.previous.centres,
+            pair.current.summary,
+            pair.previous.summary,
+        )
         pred = chosen_ids(choice, pair.previous.fruit_id)
         gt = np.where(np.isin(pair.current.fruit_id, pair.previous.fruit_id), pair.current.fruit_id, 0)
         for key, value in reid_counts(gt, pred).items():
@@ -57,8 +64,9 @@ def validation_mf1(model: ReidModel, pairs: Sequence[Pair]) -> float:
     return reid_scores(validation_counts(model, pairs))["mF1"]
 
 
-def calibrate_no_match(model: ReidModel, pairs: Sequence[Pair],
-                       grid: np.ndarray = BIAS_GRID) -> tuple[float, list[dict]]:
+def calibrate_no_match(
+    model: ReidModel, pairs: Sequence[Pair], grid: np.ndarray = BIAS_GRID
+) -> tuple[float, list[dict]]:
     """Set the matcher's no-match bias to the grid value with the best mF1 on ``pairs``.
 
     Logits are computed once (the bias only shifts column 0), so the sweep is cheap. Among
@@ -111,8 +119,10 @@ def summary_changes(pairs: Sequence[Pair], radius: float) -> torch.Tensor:
         if pair.current.summary is None or pair.previous.summary is None:
             continue
         current, previous = pair.true_matches(radius)
-        changes.append(summary_features(_as_summary(pair.current.summary[current]))
-                       - summary_features(_as_summary(pair.previous.summary[previous])))
+        changes.append(
+            summary_features(_as_summary(pair.current.summary[current]))
+            - summary_features(_as_summary(pair.previous.summary[previous]))
+        )
     return torch.cat(changes) if changes else torch.zeros(0, FEATURES)
 
 
@@ -122,13 +132,20 @@ def _as_summary(summary: np.ndarray) -> torch.Tensor:
 
 def _summaries(pair: Pair) -> tuple[torch.Tensor | None, torch.Tensor | None]:
     """The pair's (current, previous) fruit summaries as tensors (None when it has none)."""
-    return tuple(None if side.summary is None else _as_summary(side.summary) for side in (pair.current, pair.previous))
+    return tuple(
+        None if side.summary is None else _as_summary(side.summary) for side in (pair.current, pair.previous)
+    )
 
 
 def _step_loss(model: ReidModel, pair: Pair, cfg: TrainConfig):
     n_prev = len(pair.previous)
-    desc = encode_supports(model.encoder, pair.previous.supports + pair.current.supports,
-                           model.support.radius, model.support.voxel_size, chunk=1 << 30)
+    desc = encode_supports(
+        model.encoder,
+        pair.previous.supports + pair.current.supports,
+        model.support.radius,
+        model.support.voxel_size,
+        chunk=1 << 30,
+    )
     q_xyz = torch.tensor(pair.current.centres, dtype=torch.float32)
     c_xyz = torch.tensor(pair.previous.centres, dtype=torch.float32)
     logits = model.matcher(desc[n_prev:], q_xyz, desc[:n_prev], c_xyz, *_summaries(pair))
@@ -136,8 +153,13 @@ def _step_loss(model: ReidModel, pair: Pair, cfg: TrainConfig):
     return matching_loss(logits, target, cfg.injective_weight, cfg.no_match_weight)
 
 
-def train_model(pairs: Sequence[Pair], support: SupportConfig, matcher: MatcherConfig, cfg: TrainConfig,
-                channels: Sequence[int] = DEFAULT_CHANNELS) -> tuple[ReidModel, dict]:
+def train_model(
+    pairs: Sequence[Pair],
+    support: SupportConfig,
+    matcher: MatcherConfig,
+    cfg: TrainConfig,
+    channels: Sequence[int] = DEFAULT_CHANNELS,
+) -> tuple[ReidModel, dict]:
     """Train on the spatial training parts of ``pairs``; returns the best model and a summary."""
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
@@ -176,24 +198,51 @@ def train_model(pairs: Sequence[Pair], support: SupportConfig, matcher: MatcherC
             schedule.step()
         if step % cfg.eval_every == 0 or step == cfg.steps:
             score = validation_mf1(model, val_parts)
-            history.append({"step": step, "loss": float(terms.total.detach()), "ce": terms.cross_entropy,
-                            "row": terms.row, "col": terms.col, "val_mF1": score})
-            log.info("step %d loss %.4f (ce %.4f row %.4f col %.4f) val mF1 %.3f", step,
-                     float(terms.total.detach()), terms.cross_entropy, terms.row, terms.col, score)
+            history.append(
+                {
+                    "step": step,
+                    "loss": float(terms.total.detach()),
+                    "ce": terms.cross_entropy,
+                    "row": terms.row,
+                    "col": terms.col,
+                    "val_mF1": score,
+                }
+            )
+            log.info(
+                "step %d loss %.4f (ce %.4f row %.4f col %.4f) val mF1 %.3f",
+                step,
+                float(terms.total.detach()),
+                terms.cross_entropy,
+                terms.row,
+                terms.col,
+                score,
+            )
             if score >= best:  # a tie goes to the later, longer-trained weights
                 best, best_step, best_state = score, step, copy.deepcopy(model.state_dict())
     model.load_state_dict(best_state)
     model.eval()
     bias, sweep = calibrate_no_match(model, pairs)
     calibrated = validation_mf1(model, val_parts)
-    log.info("no-match bias %+.2f (whole pairs mF1 %.3f): validation mF1 %.3f -> %.3f", bias,
-             max(s["mF1"] for s in sweep), best, calibrated)
-    log.info("trained in %.1f s (kept out of the checkpoint, so equal runs give equal files)",
-             time.perf_counter() - start)
+    log.info(
+        "no-match bias %+.2f (whole pairs mF1 %.3f): validation mF1 %.3f -> %.3f",
+        bias,
+        max(s["mF1"] for s in sweep),
+        best,
+        calibrated,
+    )
+    log.info(
+        "trained in %.1f s (kept out of the checkpoint, so equal runs give equal files)",
+        time.perf_counter() - start,
+    )
     info = {
-        "initial_val_mF1": initial, "best_val_mF1": best, "best_step": best_step,
-        "no_match_bias": bias, "calibrated_val_mF1": calibrated, "bias_sweep": sweep,
-        "val_counts": validation_counts(model, val_parts), "history": history,
+        "initial_val_mF1": initial,
+        "best_val_mF1": best,
+        "best_step": best_step,
+        "no_match_bias": bias,
+        "calibrated_val_mF1": calibrated,
+        "bias_sweep": sweep,
+        "val_counts": validation_counts(model, val_parts),
+        "history": history,
         "train_fruit": int(sum(len(p.current) for p in train_parts)),
         "val_fruit": int(sum(len(p.current) for p in val_parts)),
         "motion_sigma": float(np.sqrt(variance)),

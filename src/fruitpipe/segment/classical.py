@@ -34,9 +34,14 @@ class ClassicalParams:
 
 
 SEARCH_SPACE: dict[str, tuple[float, float]] = {
-    "red_min": (0.0, 0.4), "green_max": (-0.2, 0.2), "bright_min": (0.2, 0.95),
-    "variation_min": (0.0, 0.08), "variation_green_min": (0.02, 0.34),
-    "eps": (0.003, 0.02), "min_samples": (1, 10), "min_points": (5, 120),
+    "red_min": (0.0, 0.4),
+    "green_max": (-0.2, 0.2),
+    "bright_min": (0.2, 0.95),
+    "variation_min": (0.0, 0.08),
+    "variation_green_min": (0.02, 0.34),
+    "eps": (0.003, 0.02),
+    "min_samples": (1, 10),
+    "min_points": (5, 120),
 }
 
 
@@ -102,21 +107,23 @@ def segment_features(f: VoxelFeatures, p: ClassicalParams) -> np.ndarray:
     return voxel_instance[f.inverse]
 
 
-def segment_classical(xyz: np.ndarray, rgb: np.ndarray, p: ClassicalParams, voxel_size: float,
-                      neighbours: int) -> tuple[np.ndarray, np.ndarray]:
+def segment_classical(
+    xyz: np.ndarray, rgb: np.ndarray, p: ClassicalParams, voxel_size: float, neighbours: int
+) -> tuple[np.ndarray, np.ndarray]:
     """``(instance uint32, confidence float32)`` per point; rules give no graded score, so
     confidence is 1 on fruit and 0 elsewhere."""
     instance = segment_features(voxel_features(xyz, rgb, voxel_size, neighbours), p)
     return instance, (instance > 0).astype(np.float32)
 
 
-def tune(sessions: list[tuple[VoxelFeatures, np.ndarray]], n_trials: int, seed: int,
-         min_points: int = 20) -> tuple[ClassicalParams, list[dict[str, float]]]:
+def tune(
+    sessions: list[tuple[VoxelFeatures, np.ndarray]], n_trials: int, seed: int, min_points: int = 20
+) -> tuple[ClassicalParams, list[dict[str, float]]]:
     """Optuna search of :data:`SEARCH_SPACE` maximising pooled fruit PQ over ``sessions``
     (each: features, ground-truth instance ids). Returns the best params and every trial."""
     import optuna
 
-    def objective(trial: "optuna.Trial") -> float:
+    def objective(trial: optuna.Trial) -> float:
         values = {}
         for name, (lo, hi) in SEARCH_SPACE.items():
             if name in ("min_samples", "min_points"):

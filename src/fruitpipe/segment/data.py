@@ -59,9 +59,15 @@ def scene_from_points(table: PointTable) -> Scene:
         raise ValueError("a training session needs per-point instance labels")
     instance = table.instance.astype(np.int64)
     u = table.xyz[:, row_axis(table.xyz)]
-    return Scene(xyz=table.xyz, rgb=table.rgb.astype(np.float32) / 255.0, instance=instance,
-                 centre=instance_centres(table.xyz, instance), u=u, order=np.argsort(u, kind="stable"),
-                 fruit_u=u[instance > 0])
+    return Scene(
+        xyz=table.xyz,
+        rgb=table.rgb.astype(np.float32) / 255.0,
+        instance=instance,
+        centre=instance_centres(table.xyz, instance),
+        u=u,
+        order=np.argsort(u, kind="stable"),
+        fruit_u=u[instance > 0],
+    )
 
 
 def crop_indices(scene: Scene, width: float, rng: np.random.Generator) -> np.ndarray:
@@ -81,8 +87,9 @@ def bbox_middle(xyz: np.ndarray) -> np.ndarray:
     return (xyz.min(axis=0) + xyz.max(axis=0)) / 2
 
 
-def augment(xyz: np.ndarray, centre: np.ndarray, aug: Augmentation, rng: np.random.Generator
-            ) -> tuple[np.ndarray, np.ndarray]:
+def augment(
+    xyz: np.ndarray, centre: np.ndarray, aug: Augmentation, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
     """Apply one random similarity (yaw, flips, x/y scale) to points and centres, then jitter
     the points only. Inputs are already centred."""
     m = np.eye(3)
@@ -96,7 +103,9 @@ def augment(xyz: np.ndarray, centre: np.ndarray, aug: Augmentation, rng: np.rand
     out_xyz = xyz @ m.T
     out_centre = centre @ m.T
     if aug.jitter_sigma > 0:
-        out_xyz = out_xyz + np.clip(rng.normal(0, aug.jitter_sigma, out_xyz.shape), -aug.jitter_clip, aug.jitter_clip)
+        out_xyz = out_xyz + np.clip(
+            rng.normal(0, aug.jitter_sigma, out_xyz.shape), -aug.jitter_clip, aug.jitter_clip
+        )
     return out_xyz, out_centre
 
 
@@ -111,8 +120,9 @@ class Batch:
     offset: np.ndarray  # (N, 3) float32, centre - point on fruit points
 
 
-def sample_batch(scenes: list[Scene], batch_size: int, width: float, aug: Augmentation,
-                 rng: np.random.Generator) -> Batch:
+def sample_batch(
+    scenes: list[Scene], batch_size: int, width: float, aug: Augmentation, rng: np.random.Generator
+) -> Batch:
     """``batch_size`` augmented crops from randomly chosen scenes."""
     parts = []
     for b in range(batch_size):
@@ -121,7 +131,14 @@ def sample_batch(scenes: list[Scene], batch_size: int, width: float, aug: Augmen
         origin = bbox_middle(scene.xyz[idx])
         xyz, centre = augment(scene.xyz[idx] - origin, scene.centre[idx] - origin, aug, rng)
         fruit = scene.instance[idx] > 0
-        parts.append((xyz, scene.rgb[idx], np.full(len(idx), b), fruit, np.where(fruit[:, None], centre - xyz, 0.0)))
+        parts.append(
+            (xyz, scene.rgb[idx], np.full(len(idx), b), fruit, np.where(fruit[:, None], centre - xyz, 0.0))
+        )
     xyz, rgb, batch, fruit, offset = (np.concatenate(p) for p in zip(*parts))
-    return Batch(xyz.astype(np.float32), rgb.astype(np.float32), batch.astype(np.int64),
-                 fruit.astype(np.int64), offset.astype(np.float32))
+    return Batch(
+        xyz.astype(np.float32),
+        rgb.astype(np.float32),
+        batch.astype(np.int64),
+        fruit.astype(np.int64),
+        offset.astype(np.float32),
+    )

@@ -77,15 +77,17 @@ def cluster_tile(out: TileOutput, bandwidth: float, min_points: int) -> np.ndarr
     return instance
 
 
-def cluster_and_stitch(u: np.ndarray, outputs: list[TileOutput], bandwidth: float, cfg: InferConfig
-                       ) -> tuple[np.ndarray, np.ndarray]:
+def cluster_and_stitch(
+    u: np.ndarray, outputs: list[TileOutput], bandwidth: float, cfg: InferConfig
+) -> tuple[np.ndarray, np.ndarray]:
     """Row-wide ``(instance, confidence)`` from cached network outputs."""
     instances = [cluster_tile(o, bandwidth, cfg.min_cluster_points) for o in outputs]
     return stitch(u, [o.tile for o in outputs], instances, [o.fruit_prob for o in outputs], cfg.seam_margin)
 
 
-def segment_row(net: PanopticNet, xyz: np.ndarray, rgb: np.ndarray, cfg: InferConfig,
-                bandwidth: float) -> RowPrediction:
+def segment_row(
+    net: PanopticNet, xyz: np.ndarray, rgb: np.ndarray, cfg: InferConfig, bandwidth: float
+) -> RowPrediction:
     """Instances of a whole row, with the time split between network and clustering."""
     u, tiles = row_tiles(xyz, cfg)
     start = time.perf_counter()

@@ -54,8 +54,13 @@ class LossWeights:
     offset: float = 10.0
 
 
-def segmentation_loss(logits: torch.Tensor, offsets: torch.Tensor, semantic: torch.Tensor,
-                      offset_target: torch.Tensor, weights: LossWeights) -> dict[str, torch.Tensor]:
+def segmentation_loss(
+    logits: torch.Tensor,
+    offsets: torch.Tensor,
+    semantic: torch.Tensor,
+    offset_target: torch.Tensor,
+    weights: LossWeights,
+) -> dict[str, torch.Tensor]:
     """The weighted loss and its terms; all inputs are per point.
 
     ``semantic`` is 0/1 per point, ``offset_target`` is centre − point (metres) and is only

@@ -22,8 +22,9 @@ def bin_seeds(points: np.ndarray, bandwidth: float, min_bin_freq: int = 1) -> np
     return points.copy() if len(seeds) == len(points) else seeds
 
 
-def mean_shift(points: np.ndarray, bandwidth: float, max_iter: int = 300,
-               min_bin_freq: int = 1) -> tuple[np.ndarray, np.ndarray]:
+def mean_shift(
+    points: np.ndarray, bandwidth: float, max_iter: int = 300, min_bin_freq: int = 1
+) -> tuple[np.ndarray, np.ndarray]:
     """Cluster ``points (N, D)``; returns ``(labels (N,), centres (K, D))``.
 
     Labels index ``centres``, which are ordered by decreasing support like scikit-learn's
@@ -42,8 +43,9 @@ def mean_shift(points: np.ndarray, bandwidth: float, max_iter: int = 300,
         pairs = cKDTree(centre[active]).sparse_distance_matrix(tree, bandwidth, output_type="ndarray")
         seed_of, point_of = pairs["i"], pairs["j"]
         count = np.bincount(seed_of, minlength=len(active))
-        sums = np.stack([np.bincount(seed_of, points[point_of, d], len(active))
-                         for d in range(points.shape[1])], axis=1)
+        sums = np.stack(
+            [np.bincount(seed_of, points[point_of, d], len(active)) for d in range(points.shape[1])], axis=1
+        )
         empty = count == 0
         new = sums / np.maximum(count, 1)[:, None]
         new[empty] = centre[active][empty]

@@ -31,15 +31,21 @@ class ModelConfig:
 
     def __post_init__(self) -> None:
         if len(self.channels) != 9:
-            raise ValueError(f"segment model channels must list 9 widths (stem, 4 down, 4 up), "
-                             f"got {len(self.channels)}")
+            raise ValueError(
+                f"segment model channels must list 9 widths (stem, 4 down, 4 up), got {len(self.channels)}"
+            )
         if len(self.offset_channels) < 1:
             raise ValueError("segment model offset_channels must not be empty")
 
 
 def _down(cin: int, cout: int) -> nn.Module:
-    return nn.Sequential(spnn.SparseConv3d(cin, cout, kernel_size=2, stride=2), spnn.BatchNorm(cout),
-                         spnn.LeakyReLU(), spnn.ResidualBlock(cout, cout), spnn.ResidualBlock(cout, cout))
+    return nn.Sequential(
+        spnn.SparseConv3d(cin, cout, kernel_size=2, stride=2),
+        spnn.BatchNorm(cout),
+        spnn.LeakyReLU(),
+        spnn.ResidualBlock(cout, cout),
+        spnn.ResidualBlock(cout, cout),
+    )
 
 
 class _Up(nn.Module):
@@ -64,8 +70,13 @@ class PanopticNet(nn.Module):
         self.cfg = cfg
         cs = cfg.channels
         self.stem = nn.Sequential(
-            spnn.SubMConv3d(IN_CHANNELS, cs[0], 3), spnn.BatchNorm(cs[0]), spnn.ReLU(),
-            spnn.SubMConv3d(cs[0], cs[0], 3), spnn.BatchNorm(cs[0]), spnn.ReLU())
+            spnn.SubMConv3d(IN_CHANNELS, cs[0], 3),
+            spnn.BatchNorm(cs[0]),
+            spnn.ReLU(),
+            spnn.SubMConv3d(cs[0], cs[0], 3),
+            spnn.BatchNorm(cs[0]),
+            spnn.ReLU(),
+        )
         self.down = nn.ModuleList(_down(cs[i], cs[i + 1]) for i in range(4))
         skips = [cs[3], cs[2], cs[1], cs[0]]
         ins = [cs[4], cs[5], cs[6], cs[7]]
@@ -77,11 +88,16 @@ class PanopticNet(nn.Module):
             layers += [spnn.SubMConv3d(width, c, 3), spnn.BatchNorm(c), spnn.LeakyReLU()]
             width = c
         self.offset_convs = nn.Sequential(*layers)
-        self.offset_mlp = nn.Sequential(nn.Linear(width + 3, cfg.offset_hidden), nn.BatchNorm1d(cfg.offset_hidden),
-                                        nn.ReLU(), nn.Linear(cfg.offset_hidden, 3))
+        self.offset_mlp = nn.Sequential(
+            nn.Linear(width + 3, cfg.offset_hidden),
+            nn.BatchNorm1d(cfg.offset_hidden),
+            nn.ReLU(),
+            nn.Linear(cfg.offset_hidden, 3),
+        )
 
-    def forward(self, xyz: torch.Tensor, rgb: torch.Tensor, batch: torch.Tensor | None = None
-                ) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(
+        self, xyz: torch.Tensor, rgb: torch.Tensor, batch: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Per-point ``(logits (N, 2), offsets (N, 3))`` for tile-centred ``xyz`` (metres) and
         ``rgb`` in [0, 1]; ``batch`` gives each point's sample index."""
         feats = torch.cat([rgb, xyz], dim=1)

@@ -9,8 +9,9 @@ configures the baseline and ``segment.evaluate`` the metric.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields
-from typing import Any, Mapping
+from typing import Any
 
 from fruitpipe.errors import FruitpipeError
 from fruitpipe.segment.data import Augmentation
@@ -49,8 +50,10 @@ class InferConfig:
 
     def __post_init__(self) -> None:
         if not 0 <= self.tile_overlap < self.tile_width:
-            raise FruitpipeError(f"segment infer: tile_overlap {self.tile_overlap} must be in "
-                                 f"[0, tile_width={self.tile_width})")
+            raise FruitpipeError(
+                f"segment infer: tile_overlap {self.tile_overlap} must be in "
+                f"[0, tile_width={self.tile_width})"
+            )
         if self.seam_margin * 2 >= self.tile_overlap and self.tile_overlap > 0:
             raise FruitpipeError("segment infer: seam_margin must be under half the tile_overlap")
 
@@ -79,8 +82,7 @@ def build_settings(cls: type, values: Mapping[str, Any] | None, where: str) -> A
     known = {f.name: f for f in fields(cls)}
     unknown = sorted(set(values) - set(known))
     if unknown:
-        raise FruitpipeError(f"{where}: unknown key(s) {', '.join(unknown)} "
-                             f"(known: {', '.join(known)})")
+        raise FruitpipeError(f"{where}: unknown key(s) {', '.join(unknown)} (known: {', '.join(known)})")
     kwargs = {}
     for name, value in values.items():
         default = getattr(cls(), name)

@@ -41,9 +41,16 @@ class TrainResult:
 
     def checkpoint(self) -> dict:
         """Weights plus the configuration they were trained with."""
-        return {"state_dict": self.state_dict, "config": to_dict(self.config), "bandwidth": self.bandwidth,
-                "epoch": self.epoch, "val_fruit_pq": self.val_fruit_pq, "history": self.history,
-                "bandwidth_table": self.bandwidth_table, "train_seconds": self.seconds}
+        return {
+            "state_dict": self.state_dict,
+            "config": to_dict(self.config),
+            "bandwidth": self.bandwidth,
+            "epoch": self.epoch,
+            "val_fruit_pq": self.val_fruit_pq,
+            "history": self.history,
+            "bandwidth_table": self.bandwidth_table,
+            "train_seconds": self.seconds,
+        }
 
 
 @dataclass
@@ -63,8 +70,13 @@ def _val_rows(tables: list[PointTable], cfg: SegmentConfig) -> list[_ValRow]:
     return rows
 
 
-def _score(rows: list[_ValRow], outputs: list[list[TileOutput]], bandwidth: float, cfg: SegmentConfig,
-           min_points: int) -> PanopticEvaluator:
+def _score(
+    rows: list[_ValRow],
+    outputs: list[list[TileOutput]],
+    bandwidth: float,
+    cfg: SegmentConfig,
+    min_points: int,
+) -> PanopticEvaluator:
     ev = PanopticEvaluator(min_points=min_points)
     for row, out in zip(rows, outputs):
         instance, _ = cluster_and_stitch(row.u, out, bandwidth, cfg.infer)
@@ -72,8 +84,9 @@ def _score(rows: list[_ValRow], outputs: list[list[TileOutput]], bandwidth: floa
     return ev
 
 
-def train_segmenter(train: list[PointTable], val: list[PointTable], cfg: SegmentConfig,
-                    min_points: int = 20) -> TrainResult:
+def train_segmenter(
+    train: list[PointTable], val: list[PointTable], cfg: SegmentConfig, min_points: int = 20
+) -> TrainResult:
     """Train the network (see module doc); ``min_points`` is the evaluator's threshold."""
     start = time.perf_counter()
     tc = cfg.train
@@ -93,8 +106,9 @@ def train_segmenter(train: list[PointTable], val: list[PointTable], cfg: Segment
         for _ in bar:
             b = sample_batch(scenes, tc.batch_size, tc.crop_width, tc.augment, rng)
             logits, offsets = net(torch.from_numpy(b.xyz), torch.from_numpy(b.rgb), torch.from_numpy(b.batch))
-            terms = segmentation_loss(logits, offsets, torch.from_numpy(b.semantic),
-                                      torch.from_numpy(b.offset), tc.loss)
+            terms = segmentation_loss(
+                logits, offsets, torch.from_numpy(b.semantic), torch.from_numpy(b.offset), tc.loss
+            )
             opt.zero_grad(set_to_none=True)
             terms["loss"].backward()
             torch.nn.utils.clip_grad_norm_(net.parameters(), tc.grad_clip)
@@ -103,7 +117,7 @@ def train_segmenter(train: list[PointTable], val: list[PointTable], cfg: Segment
             if hasattr(bar, "set_postfix"):
                 bar.set_postfix(loss=f"{losses[-1]['loss']:.3f}")
         schedule.step()
-        record = {"epoch": epoch + 1, **{k: float(np.mean([l[k] for l in losses])) for k in losses[0]}}
+        record = {"epoch": epoch + 1, **{k: float(np.mean([step[k] for step in losses])) for k in losses[0]}}
         if val_rows and ((epoch + 1) % tc.val_every == 0 or epoch + 1 == tc.epochs):
             outputs = [predict_tiles(net, r.xyz, r.rgb, r.tiles) for r in val_rows]
             pq = _score(val_rows, outputs, cfg.infer.bandwidth, cfg, min_points).scores()["fruit"].pq
@@ -111,7 +125,9 @@ def train_segmenter(train: list[PointTable], val: list[PointTable], cfg: Segment
             if pq > best_pq:
                 best_state, best_pq, best_epoch = copy.deepcopy(net.state_dict()), pq, epoch + 1
         history.append(record)
-        log.info("epoch %d: %s", epoch + 1, ", ".join(f"{k} {v:.4g}" for k, v in record.items() if k != "epoch"))
+        log.info(
+            "epoch %d: %s", epoch + 1, ", ".join(f"{k} {v:.4g}" for k, v in record.items() if k != "epoch")
+        )
     if best_epoch < 0:  # no validation session: keep the last weights
         best_state, best_epoch = copy.deepcopy(net.state_dict()), tc.epochs
     net.load_state_dict(best_state)
@@ -122,14 +138,29 @@ def train_segmenter(train: list[PointTable], val: list[PointTable], cfg: Segment
             t0 = time.perf_counter()
             scores = _score(val_rows, outputs, bw, cfg, min_points).scores()
             seconds = time.perf_counter() - t0
-            table.append({"bandwidth": bw, "PQ": 100 * scores["fruit"].pq, "SQ": 100 * scores["fruit"].sq,
-                          "RQ": 100 * scores["fruit"].rq, "PQ_average": 100 * scores["average"].pq,
-                          "clustering_seconds": seconds})
+            table.append(
+                {
+                    "bandwidth": bw,
+                    "PQ": 100 * scores["fruit"].pq,
+                    "SQ": 100 * scores["fruit"].sq,
+                    "RQ": 100 * scores["fruit"].rq,
+                    "PQ_average": 100 * scores["average"].pq,
+                    "clustering_seconds": seconds,
+                }
+            )
         best = max(table, key=lambda r: r["PQ"])
         bandwidth = float(best["bandwidth"])
         log.info("bandwidth %.4g m chosen on val (fruit PQ %.2f)", bandwidth, best["PQ"])
-    return TrainResult(best_state, cfg, bandwidth, best_epoch, 100 * max(best_pq, 0.0), history, table,
-                       time.perf_counter() - start)
+    return TrainResult(
+        best_state,
+        cfg,
+        bandwidth,
+        best_epoch,
+        100 * max(best_pq, 0.0),
+        history,
+        table,
+        time.perf_counter() - start,
+    )
 
 
 def load_segmenter(checkpoint: dict) -> tuple[PanopticNet, SegmentConfig, float]:

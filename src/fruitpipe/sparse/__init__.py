@@ -5,5 +5,13 @@ from fruitpipe.sparse.ops import cat, global_avg_pool, global_max_pool
 from fruitpipe.sparse.tensor import CoordinateCache, SparseTensor
 from fruitpipe.sparse.voxelize import devoxelize, voxelize
 
-__all__ = ["CoordinateCache", "SparseTensor", "cat", "devoxelize", "global_avg_pool",
-           "global_max_pool", "nn", "voxelize"]
+__all__ = [
+    "CoordinateCache",
+    "SparseTensor",
+    "cat",
+    "devoxelize",
+    "global_avg_pool",
+    "global_max_pool",
+    "nn",
+    "voxelize",
+]

@@ -46,8 +46,9 @@ def _implicit_gemm(x: torch.Tensor, table: torch.Tensor, weight: torch.Tensor) -
         for start in range(first, last, step):
             stop = min(last, start + step)
             rows = stop - start
-            gathered = torch.index_select(source, 0, table[start:stop].reshape(-1),
-                                          out=buffer[: rows * volume])
+            gathered = torch.index_select(
+                source, 0, table[start:stop].reshape(-1), out=buffer[: rows * volume]
+            )
             torch.mm(gathered.view(rows, volume * c_in), weight, out=out[start:stop])
 
     run_row_blocks(n_out, step, x.device, work)
@@ -72,8 +73,9 @@ def _weight_gradient(x: torch.Tensor, table: torch.Tensor, grad_out: torch.Tenso
         for start in range(first, last, step):
             stop = min(last, start + step)
             rows = stop - start
-            gathered = torch.index_select(source, 0, table[start:stop].reshape(-1),
-                                          out=buffer[: rows * volume])
+            gathered = torch.index_select(
+                source, 0, table[start:stop].reshape(-1), out=buffer[: rows * volume]
+            )
             grad_t.addmm_(grad_out[start:stop].t(), gathered.view(rows, volume * c_in))
         return grad_t
 

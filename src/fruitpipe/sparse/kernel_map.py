@@ -58,7 +58,7 @@ class KernelMap:
                 self._single = torch.where(counts > 0, source * self.volume + k, self.n_in * self.volume)
         return self._single if isinstance(self._single, torch.Tensor) else None
 
-    def transposed(self) -> "KernelMap":
+    def transposed(self) -> KernelMap:
         """Map from this map's outputs back to its inputs, same offset columns (built once)."""
         if self._transposed is None:
             n_out, volume = self.table.shape
@@ -139,8 +139,13 @@ def coarsen(coords: torch.Tensor, stride: int) -> tuple[torch.Tensor, torch.Tens
     return codec.decode(keys), inverse
 
 
-def downsample_map(fine: torch.Tensor, stride: int, kernel_size: int, coarse: torch.Tensor,
-                   inverse: torch.Tensor | None = None) -> KernelMap:
+def downsample_map(
+    fine: torch.Tensor,
+    stride: int,
+    kernel_size: int,
+    coarse: torch.Tensor,
+    inverse: torch.Tensor | None = None,
+) -> KernelMap:
     """Map of a stride-2 convolution from `fine` (at `stride`) onto `coarse` (at 2 * stride).
 
     Kernel 2 reads the 8 fine voxels of each coarse voxel; kernel 3 is centred on the coarse

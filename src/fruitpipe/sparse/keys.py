@@ -71,7 +71,7 @@ def make_codec(coords: torch.Tensor, stride: int, margin: int = 0) -> KeyCodec:
         raise ValueError("sparse coordinates: batch indices must be >= 0")
     pad = -(-margin // stride) * stride
     low = tuple(int(v) // stride * stride - pad for v in lo)
-    extent = tuple((int(h) - l + pad) // stride + 1 for h, l in zip(hi, low))
+    extent = tuple((int(h) - start + pad) // stride + 1 for h, start in zip(hi, low))
     total = n_batch * extent[0] * extent[1] * extent[2]
     if total >= _KEY_LIMIT:
         raise ValueError(

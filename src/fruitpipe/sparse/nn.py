@@ -39,15 +39,18 @@ class _Conv(nn.Module):
         return out if self.bias is None else out + self.bias
 
     def extra_repr(self) -> str:
-        return (f"{self.in_channels}, {self.out_channels}, kernel_size={self.kernel_size}, "
-                f"bias={self.bias is not None}")
+        return (
+            f"{self.in_channels}, {self.out_channels}, kernel_size={self.kernel_size}, "
+            f"bias={self.bias is not None}"
+        )
 
 
 class SubMConv3d(_Conv):
     """Submanifold convolution: outputs on exactly the input sites (any odd kernel, dilation)."""
 
-    def __init__(self, in_channels: int, out_channels: int, kernel_size: int = 3, dilation: int = 1,
-                 bias: bool = False) -> None:
+    def __init__(
+        self, in_channels: int, out_channels: int, kernel_size: int = 3, dilation: int = 1, bias: bool = False
+    ) -> None:
         if kernel_size % 2 != 1:
             raise ValueError(f"SubMConv3d needs an odd kernel size, got {kernel_size}")
         super().__init__(in_channels, out_channels, kernel_size, bias)
@@ -61,8 +64,9 @@ class SubMConv3d(_Conv):
 class SparseConv3d(_Conv):
     """Stride-2 convolution onto the coarser set (each voxel's floor at twice the stride)."""
 
-    def __init__(self, in_channels: int, out_channels: int, kernel_size: int = 2, stride: int = 2,
-                 bias: bool = False) -> None:
+    def __init__(
+        self, in_channels: int, out_channels: int, kernel_size: int = 2, stride: int = 2, bias: bool = False
+    ) -> None:
         if stride != 2 or kernel_size not in (2, 3):
             raise ValueError(f"SparseConv3d supports kernel 2 or 3 with stride 2, got {kernel_size}/{stride}")
         super().__init__(in_channels, out_channels, kernel_size, bias)
@@ -76,8 +80,9 @@ class SparseConv3d(_Conv):
 class SparseConvTranspose3d(_Conv):
     """Transposed stride-2 convolution back onto a finer set (`target`, e.g. a U-Net skip)."""
 
-    def __init__(self, in_channels: int, out_channels: int, kernel_size: int = 2, stride: int = 2,
-                 bias: bool = False) -> None:
+    def __init__(
+        self, in_channels: int, out_channels: int, kernel_size: int = 2, stride: int = 2, bias: bool = False
+    ) -> None:
         if stride != 2 or kernel_size not in (2, 3):
             raise ValueError(
                 f"SparseConvTranspose3d supports kernel 2 or 3 with stride 2, got {kernel_size}/{stride}"
@@ -86,8 +91,10 @@ class SparseConvTranspose3d(_Conv):
 
     def forward(self, x: SparseTensor, target: SparseTensor) -> SparseTensor:
         if x.stride != 2 * target.stride:
-            raise ValueError(f"transposed convolution from stride {x.stride} to {target.stride}: "
-                             "the target must have half the input's stride")
+            raise ValueError(
+                f"transposed convolution from stride {x.stride} to {target.stride}: "
+                "the target must have half the input's stride"
+            )
         cache = target.cache
         if x.cache is cache and cache.coords.get(x.stride) is x.coords:
             kmap = cache.downsample(target.stride, self.kernel_size)
@@ -151,8 +158,9 @@ class ResidualBlock(nn.Module):
         self.bn2 = BatchNorm(out_channels)
         self.relu = ReLU()
         if in_channels != out_channels:
-            self.shortcut: nn.Module = nn.Sequential(Linear(in_channels, out_channels, bias=False),
-                                                     BatchNorm(out_channels))
+            self.shortcut: nn.Module = nn.Sequential(
+                Linear(in_channels, out_channels, bias=False), BatchNorm(out_channels)
+            )
         else:
             self.shortcut = nn.Identity()
 

@@ -12,7 +12,8 @@ def cat(*tensors: SparseTensor) -> SparseTensor:
     first = tensors[0]
     for other in tensors[1:]:
         same = other.coords is first.coords or (
-            other.stride == first.stride and torch.equal(other.coords, first.coords))
+            other.stride == first.stride and torch.equal(other.coords, first.coords)
+        )
         if not same:
             raise ValueError("sparse cat: tensors must share their coordinates")
     return first.replace(torch.cat([t.feats for t in tensors], dim=1))

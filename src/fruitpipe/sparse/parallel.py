@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import os
 import threading
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from typing import Callable, Sequence, TypeVar
+from typing import TypeVar
 
 import torch
 
@@ -54,9 +55,11 @@ def _executor(threads: int) -> ThreadPoolExecutor:
 
 def _without_grad(fn: Callable[..., T]) -> Callable[..., T]:
     """Grad mode is per thread and on by default: the pool's threads must not record."""
+
     def run(*args):
         with torch.no_grad():
             return fn(*args)
+
     return run
 
 
@@ -68,8 +71,9 @@ def run_tasks(fn: Callable[[A], T], items: Sequence[A], device: torch.device) ->
     return list(_executor(threads).map(_without_grad(fn), items))
 
 
-def run_row_blocks(n_rows: int, step: int, device: torch.device,
-                   work: Callable[[tuple[int, int]], T]) -> list[T]:
+def run_row_blocks(
+    n_rows: int, step: int, device: torch.device, work: Callable[[tuple[int, int]], T]
+) -> list[T]:
     """`work((start, stop))` over contiguous row blocks of whole `step`-row chunks."""
     n_chunks = -(-n_rows // step) if n_rows else 0
     n_blocks = min(n_chunks, _BLOCKS_PER_THREAD * torch.get_num_threads()) if device.type == "cpu" else 1

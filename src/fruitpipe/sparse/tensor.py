@@ -8,7 +8,7 @@ them, so a network builds each map once per forward pass.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import torch
 
@@ -31,8 +31,10 @@ class CoordinateCache:
 
     def submanifold(self, stride: int, kernel_size: int, dilation: int) -> KernelMap:
         """Map of a submanifold convolution on the set at `stride`."""
-        return self._memo(("subm", stride, kernel_size, dilation),
-                          lambda: submanifold_map(self.coords[stride], stride, kernel_size, dilation))
+        return self._memo(
+            ("subm", stride, kernel_size, dilation),
+            lambda: submanifold_map(self.coords[stride], stride, kernel_size, dilation),
+        )
 
     def coarser(self, stride: int) -> torch.Tensor:
         """The set at `2 * stride` covering the set at `stride` (built on first use)."""
@@ -46,16 +48,20 @@ class CoordinateCache:
     def downsample(self, stride: int, kernel_size: int) -> KernelMap:
         """Map of a stride-2 convolution from the set at `stride` to the set at `2 * stride`."""
         coarse = self.coarser(stride)
-        return self._memo(("down", stride, kernel_size),
-                          lambda: downsample_map(self.coords[stride], stride, kernel_size, coarse,
-                                                 self._inverse.get(stride)))
+        return self._memo(
+            ("down", stride, kernel_size),
+            lambda: downsample_map(
+                self.coords[stride], stride, kernel_size, coarse, self._inverse.get(stride)
+            ),
+        )
 
 
 class SparseTensor:
     """Features (N, C) on voxel coordinates (N, 4) = (batch, x, y, z) at a tensor stride."""
 
-    def __init__(self, coords: torch.Tensor, feats: torch.Tensor, stride: int = 1,
-                 cache: CoordinateCache | None = None) -> None:
+    def __init__(
+        self, coords: torch.Tensor, feats: torch.Tensor, stride: int = 1, cache: CoordinateCache | None = None
+    ) -> None:
         if coords.dim() != 2 or coords.shape[1] != 4:
             raise ValueError(f"sparse coordinates must have shape (N, 4), got {tuple(coords.shape)}")
         if feats.dim() != 2 or feats.shape[0] != coords.shape[0]:
@@ -73,7 +79,7 @@ class SparseTensor:
         self.cache = cache
         self._batch_size: int | None = None
 
-    def replace(self, feats: torch.Tensor) -> "SparseTensor":
+    def replace(self, feats: torch.Tensor) -> SparseTensor:
         """Same coordinates, stride and cache; new features."""
         out = SparseTensor(self.coords, feats, self.stride, self.cache)
         out._batch_size = self._batch_size
@@ -90,7 +96,7 @@ class SparseTensor:
     def device(self) -> torch.device:
         return self.feats.device
 
-    def to(self, device: torch.device | str) -> "SparseTensor":
+    def to(self, device: torch.device | str) -> SparseTensor:
         """Copy onto `device`; kernel maps are rebuilt there on first use."""
         return SparseTensor(self.coords.to(device), self.feats.to(device), self.stride)
 
@@ -98,5 +104,7 @@ class SparseTensor:
         return self.coords.shape[0]
 
     def __repr__(self) -> str:
-        return (f"SparseTensor(n={len(self)}, channels={self.feats.shape[1]}, stride={self.stride}, "
-                f"batch_size={self.batch_size})")
+        return (
+            f"SparseTensor(n={len(self)}, channels={self.feats.shape[1]}, stride={self.stride}, "
+            f"batch_size={self.batch_size})"
+        )

@@ -8,8 +8,9 @@ season is fully described by (preset, overrides, seed); ``--set key=value`` and 
 from __future__ import annotations
 
 import datetime as dt
+from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
-from typing import Any, Mapping
+from typing import Any
 
 import yaml
 
@@ -147,8 +148,9 @@ def _coerce(name: str, current: Any, value: Any) -> Any:
             return type(current)(value)
         return str(value)
     except (TypeError, ValueError):
-        raise FruitpipeError(f"synth parameter {name}: cannot use {value!r} "
-                             f"(expected {type(current).__name__})") from None
+        raise FruitpipeError(
+            f"synth parameter {name}: cannot use {value!r} (expected {type(current).__name__})"
+        ) from None
 
 
 def make_params(preset: str = "demo", overrides: Mapping[str, Any] | None = None) -> SynthParams:
@@ -165,4 +167,3 @@ def make_params(preset: str = "demo", overrides: Mapping[str, Any] | None = None
     params = replace(base, **changes)
     params.validate()
     return params
-

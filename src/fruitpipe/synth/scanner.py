@@ -21,8 +21,15 @@ from scipy.spatial.transform import Rotation
 from fruitpipe.synth.params import SynthParams
 from fruitpipe.synth.scene import SessionScene, rotation_about
 from fruitpipe.synth.shapes import (
-    Surface, concat, fruit_local_surface, fruit_proxies, flower_surface, inside_fruit, leaflet_surface,
-    rect_surface, tube_surface,
+    Surface,
+    concat,
+    flower_surface,
+    fruit_local_surface,
+    fruit_proxies,
+    inside_fruit,
+    leaflet_surface,
+    rect_surface,
+    tube_surface,
 )
 
 GUTTER_COLOUR = (0.60, 0.61, 0.60)
@@ -58,8 +65,9 @@ def scanner_poses(params: SynthParams, rng: np.random.Generator) -> list[np.ndar
     poses = []
     for side in (-1, 1):
         for k in range(n_along):
-            origin = np.array([(k + 0.5) * params.row_length / n_along, side * params.scanner_offset,
-                               params.scanner_height]) + rng.normal(0, params.scanner_jitter, 3) * [1, 1, 0.3]
+            origin = np.array(
+                [(k + 0.5) * params.row_length / n_along, side * params.scanner_offset, params.scanner_height]
+            ) + rng.normal(0, params.scanner_jitter, 3) * [1, 1, 0.3]
             pose = np.eye(4)
             pose[:3, :3] = rotation_about([0, 0, 1], rng.uniform(-np.pi, np.pi))
             pose[:3, 3] = origin
@@ -69,16 +77,24 @@ def scanner_poses(params: SynthParams, rng: np.random.Generator) -> list[np.ndar
 
 def session_light(params: SynthParams, rng: np.random.Generator) -> Light:
     elevation, azimuth = np.deg2rad(rng.uniform(25, 75)), rng.uniform(-np.pi, np.pi)
-    direction = np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)])
-    return Light(direction, rng.uniform(*params.ambient), rng.uniform(*params.light_gain),
-                 1.0 + rng.uniform(-params.light_tint, params.light_tint, 3))
+    direction = np.array(
+        [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)]
+    )
+    return Light(
+        direction,
+        rng.uniform(*params.ambient),
+        rng.uniform(*params.light_gain),
+        1.0 + rng.uniform(-params.light_tint, params.light_tint, 3),
+    )
 
 
 def misalignment(params: SynthParams, rng: np.random.Generator) -> np.ndarray:
     """4x4 file frame -> row frame: a random rotation and translation within the configured bounds."""
     matrix = np.eye(4)
     if params.misalign_rotation_deg > 0:
-        matrix[:3, :3] = rotation_about(rng.normal(size=3), np.deg2rad(rng.uniform(0, params.misalign_rotation_deg)))
+        matrix[:3, :3] = rotation_about(
+            rng.normal(size=3), np.deg2rad(rng.uniform(0, params.misalign_rotation_deg))
+        )
     if params.misalign_translation_m > 0:
         direction = rng.normal(size=3)
         matrix[:3, 3] = direction / np.linalg.norm(direction) * rng.uniform(0, params.misalign_translation_m)
@@ -118,11 +134,15 @@ def _static_parts(params: SynthParams, sampler: _Sampler) -> list[Surface]:
             parts.append(rect_surface(wall_origin, u, v, h, rng, GUTTER_COLOUR, 0.55))
         bag_origin = np.array([x, -half, top - 0.005])
         h = sampler.spacing(bag_origin + u / 2 + [0, half, 0])
-        parts.append(rect_surface(bag_origin, u, np.array([0.0, 2 * half, 0.0]), h, rng, BAG_COLOUR, 0.65, bulge=0.02))
+        parts.append(
+            rect_surface(bag_origin, u, np.array([0.0, 2 * half, 0.0]), h, rng, BAG_COLOUR, 0.65, bulge=0.02)
+        )
         for y in np.arange(-params.floor_half_width, params.floor_half_width, tile):
             origin = np.array([x, y, 0.0])
             v = np.array([0.0, min(tile, params.floor_half_width - y), 0.0])
-            parts.append(rect_surface(origin, u, v, sampler.spacing(origin + u / 2 + v / 2), rng, FLOOR_COLOUR, 0.5))
+            parts.append(
+                rect_surface(origin, u, v, sampler.spacing(origin + u / 2 + v / 2), rng, FLOOR_COLOUR, 0.5)
+            )
     for x in np.arange(0.0, params.row_length + 1e-9, 1.0):
         path = np.array([[x, 0.0, 0.0], [x, 0.0, top - depth]])
         parts.append(tube_surface(path, 0.015, sampler.spacing(path.mean(axis=0)), rng, POST_COLOUR, 0.5))
@@ -133,7 +153,9 @@ def _fruit_parts(scene: SessionScene, sampler: _Sampler) -> tuple[list[Surface],
     bodies, calyxes = [], []
     for pose in scene.fruits:
         h = sampler.spacing(pose.centre)
-        body, calyx = fruit_local_surface(pose.shape, pose.ripeness, pose.blush_phase, h, sampler.rng, pose.id)
+        body, calyx = fruit_local_surface(
+            pose.shape, pose.ripeness, pose.blush_phase, h, sampler.rng, pose.id
+        )
         for part, out in ((body, bodies), (calyx, calyxes)):
             part.xyz = part.xyz @ pose.rotation.T + pose.calyx
             part.normal = part.normal @ pose.rotation.T
@@ -147,7 +169,9 @@ def _leaf_parts(scene: SessionScene, sampler: _Sampler) -> tuple[list[Surface], 
         front, back = leaf.colour
         for base, frame, length, width, droop, cup in leaf.leaflets:
             h = sampler.spacing(base + frame[0] * length / 2)
-            blades.append(leaflet_surface(base, frame, length, width, droop, cup, h, sampler.rng, front, back))
+            blades.append(
+                leaflet_surface(base, frame, length, width, droop, cup, h, sampler.rng, front, back)
+            )
         h = sampler.spacing(leaf.petiole[-1])
         stems.append(tube_surface(leaf.petiole, 0.0015, h, sampler.rng, (0.38, 0.50, 0.22)))
     return blades, stems
@@ -193,18 +217,25 @@ def _keep_out_of_fruit(scene: SessionScene, blades: Surface, others: Surface) ->
     return blades, others
 
 
-def scene_surfaces(scene: SessionScene, params: SynthParams, origins: np.ndarray,
-                   rng: np.random.Generator) -> Surface:
+def scene_surfaces(
+    scene: SessionScene, params: SynthParams, origins: np.ndarray, rng: np.random.Generator
+) -> Surface:
     """Stratified samples of every surface in the session, dense enough for the z-buffer."""
     sampler = _Sampler(params, origins, rng)
     bodies, calyxes = _fruit_parts(scene, sampler)
     blades, petioles = _leaf_parts(scene, sampler)
-    tubes = [tube_surface(path, radius, sampler.spacing(path[len(path) // 2]), rng, colour)
-             for path, radius, colour in scene.tubes]
+    tubes = [
+        tube_surface(path, radius, sampler.spacing(path[len(path) // 2]), rng, colour)
+        for path, radius, colour in scene.tubes
+    ]
     flowers = [flower_surface(c, up, r, sampler.spacing(c), rng) for c, up, r in scene.flowers]
-    blades_s, others_s = _keep_out_of_fruit(scene, concat(blades), concat(calyxes + petioles + tubes + flowers))
+    blades_s, others_s = _keep_out_of_fruit(
+        scene, concat(blades), concat(calyxes + petioles + tubes + flowers)
+    )
     plant = concat([blades_s, others_s])
-    return concat(bodies + [plant.subset(~_inside_gutter(plant.xyz, params))] + _static_parts(params, sampler))
+    return concat(
+        bodies + [plant.subset(~_inside_gutter(plant.xyz, params))] + _static_parts(params, sampler)
+    )
 
 
 def _inside_gutter(xyz: np.ndarray, params: SynthParams) -> np.ndarray:
@@ -212,7 +243,11 @@ def _inside_gutter(xyz: np.ndarray, params: SynthParams) -> np.ndarray:
     half = params.gutter_width / 2
     across = np.clip(xyz[:, 1] / half, -1, 1)
     bag_top = params.gutter_height - 0.005 + 0.02 * (1 - across**2)
-    return (np.abs(xyz[:, 1]) < half) & (xyz[:, 2] > params.gutter_height - params.gutter_depth) & (xyz[:, 2] < bag_top)
+    return (
+        (np.abs(xyz[:, 1]) < half)
+        & (xyz[:, 2] > params.gutter_height - params.gutter_depth)
+        & (xyz[:, 2] < bag_top)
+    )
 
 
 # ------------------------------------------------------------------------------ scanning
@@ -283,8 +318,9 @@ def _visible(xyz: np.ndarray, pose: np.ndarray, step: float, mixed_fraction: flo
     return win[keep], distance[keep], row[win[keep]], col[win[keep]], label[keep]
 
 
-def scan_session(scene: SessionScene, params: SynthParams, rng: np.random.Generator, to_row: np.ndarray
-                 ) -> tuple[list[Scan], Light]:
+def scan_session(
+    scene: SessionScene, params: SynthParams, rng: np.random.Generator, to_row: np.ndarray
+) -> tuple[list[Scan], Light]:
     """All scans of one session, their poses in the file frame given by ``to_row`` (file -> row)."""
     poses_row = scanner_poses(params, rng)
     light = session_light(params, rng)
@@ -300,8 +336,9 @@ def scan_session(scene: SessionScene, params: SynthParams, rng: np.random.Genera
         # the back of a closed surface is never the first hit along a ray: skip it
         facing_scanner = np.einsum("ij,ij->i", surface.normal, origin - surface.xyz) > 0
         candidates = np.flatnonzero(surface.two_sided | facing_scanner)
-        idx, distance, row, col, label = _visible(surface.xyz[candidates], pose, step,
-                                                  params.mixed_pixel_fraction, rng)
+        idx, distance, row, col, label = _visible(
+            surface.xyz[candidates], pose, step, params.mixed_pixel_fraction, rng
+        )
         idx = candidates[idx]
         label = np.where(label >= 0, candidates[np.maximum(label, 0)], -1)
         ray = (surface.xyz[idx] - origin) / np.linalg.norm(surface.xyz[idx] - origin, axis=1, keepdims=True)
@@ -310,7 +347,8 @@ def scan_session(scene: SessionScene, params: SynthParams, rng: np.random.Genera
         two = surface.two_sided[idx]
         keep = (np.abs(facing) > cos_cut) & (two | (facing > 0))
         idx, distance, row, col, label, ray, normal, facing = (
-            a[keep] for a in (idx, distance, row, col, label, ray, normal, facing))
+            a[keep] for a in (idx, distance, row, col, label, ray, normal, facing)
+        )
         back = facing < 0
         normal = np.where(back[:, None], -normal, normal)
         albedo = np.where(back[:, None], surface.albedo_back[idx], surface.albedo[idx])
@@ -323,7 +361,9 @@ def scan_session(scene: SessionScene, params: SynthParams, rng: np.random.Genera
         incidence = np.abs(facing)
         intensity = surface.reflectance[idx] * (0.35 + 0.65 * incidence) / (1 + 0.15 * distance**2)
         intensity = np.clip(intensity + rng.normal(0, 0.01, len(idx)), 0, 1).astype(np.float32)
-        noisy = distance + rng.normal(0, 1, len(idx)) * (params.range_noise + params.range_noise_per_m * distance)
+        noisy = distance + rng.normal(0, 1, len(idx)) * (
+            params.range_noise + params.range_noise_per_m * distance
+        )
         xyz_row = origin + ray * noisy[:, None]
         local = (xyz_row - origin) @ pose[:3, :3]
         # the scanner's software registers each further position onto the first one: well,
@@ -335,8 +375,17 @@ def scan_session(scene: SessionScene, params: SynthParams, rng: np.random.Genera
             error[:3, :3] = rotation_about(rng.normal(size=3), angle)
             error[:3, 3] = shift
         instance = np.where(label >= 0, surface.instance[label], 0).astype(np.uint32)
-        scans.append(Scan(local, to_file @ error @ pose, rgb, intensity, instance,
-                          row.astype(np.uint16), col.astype(np.uint16)))
+        scans.append(
+            Scan(
+                local,
+                to_file @ error @ pose,
+                rgb,
+                intensity,
+                instance,
+                row.astype(np.uint16),
+                col.astype(np.uint16),
+            )
+        )
     return scans, light
 
 

@@ -126,7 +126,9 @@ class FruitPose:
 @dataclass
 class LeafPose:
     petiole: np.ndarray  # polyline
-    leaflets: list[tuple[np.ndarray, np.ndarray, float, float, float, float]]  # base, frame, len, width, droop, cup
+    leaflets: list[
+        tuple[np.ndarray, np.ndarray, float, float, float, float]
+    ]  # base, frame, len, width, droop, cup
     colour: tuple[tuple[float, float, float], tuple[float, float, float]]
 
 
@@ -152,8 +154,9 @@ class Row:
         self.rng = rng
         n_plants = max(1, int(round(params.row_length / params.plant_spacing)))
         xs = (np.arange(n_plants) + 0.5) * (params.row_length / n_plants)
-        self.crowns = [np.array([x + rng.normal(0, 0.015), rng.normal(0, 0.01), params.gutter_height + 0.02])
-                       for x in xs]
+        self.crowns = [
+            np.array([x + rng.normal(0, 0.015), rng.normal(0, 0.01), params.gutter_height + 0.02]) for x in xs
+        ]
         self.trusses: list[Truss] = []
         for plant in range(n_plants):
             for _ in range(max(1, rng.poisson(params.trusses_per_plant))):
@@ -167,20 +170,33 @@ class Row:
         for truss, count in enumerate(counts):
             for _ in range(count):
                 self._add_fruit(truss, age=float(rng.uniform(0.0, 5.0)))
-        self.leaves = [self._new_leaf(plant) for plant in range(n_plants)
-                       for _ in range(max(3, rng.poisson(params.leaves_per_plant)))]
-        self.runners = [(plant, rng.uniform(-np.pi, np.pi), rng.uniform(0.1, 0.35), rng.choice([-1, 1]))
-                        for plant in range(n_plants) for _ in range(rng.poisson(params.runners_per_plant))]
-        self.flowers = [Flower(t, self._flower_offset(self.trusses[t].side), rng.uniform(0.010, 0.014))
-                        for t in range(len(self.trusses)) for _ in range(rng.poisson(params.flowers_per_truss))]
+        self.leaves = [
+            self._new_leaf(plant)
+            for plant in range(n_plants)
+            for _ in range(max(3, rng.poisson(params.leaves_per_plant)))
+        ]
+        self.runners = [
+            (plant, rng.uniform(-np.pi, np.pi), rng.uniform(0.1, 0.35), rng.choice([-1, 1]))
+            for plant in range(n_plants)
+            for _ in range(rng.poisson(params.runners_per_plant))
+        ]
+        self.flowers = [
+            Flower(t, self._flower_offset(self.trusses[t].side), rng.uniform(0.010, 0.014))
+            for t in range(len(self.trusses))
+            for _ in range(rng.poisson(params.flowers_per_truss))
+        ]
 
     # --- construction -------------------------------------------------------------------
     def _new_truss(self, plant: int) -> Truss:
         rng, p = self.rng, self.p
         side = int(rng.choice([-1, 1]))
         crown = self.crowns[plant]
-        lip = np.array([crown[0] + rng.normal(0, 0.04), side * (p.gutter_width / 2 + 0.008), p.gutter_height + 0.012])
-        branch = lip + np.array([rng.normal(0, 0.03), side * rng.uniform(0.02, 0.08), -rng.uniform(0.04, 0.18)])
+        lip = np.array(
+            [crown[0] + rng.normal(0, 0.04), side * (p.gutter_width / 2 + 0.008), p.gutter_height + 0.012]
+        )
+        branch = lip + np.array(
+            [rng.normal(0, 0.03), side * rng.uniform(0.02, 0.08), -rng.uniform(0.04, 0.18)]
+        )
         return Truss(plant, side, crown, lip, branch)
 
     def _add_fruit(self, truss: int, age: float) -> int:
@@ -190,17 +206,37 @@ class Row:
         final = rng.uniform(lo, lo + 0.3 * (hi - lo)) if small else rng.uniform(lo + 0.3 * (hi - lo), hi)
         setting = min(final, rng.uniform(*SETTING_RADIUS))
         shape = FruitShape(
-            radius=final, elongation=rng.uniform(*p.fruit_elongation),
-            harmonics=(rng.uniform(0, 0.07), rng.uniform(0, np.pi), rng.uniform(0, 0.05), rng.uniform(0, np.pi)),
-            n_sepals=int(rng.integers(8, 12)), calyx_ratio=rng.uniform(0.7, 1.05),
-            achene_rows=int(rng.integers(9, 15)), achene_cols=int(rng.integers(12, 20)),
+            radius=final,
+            elongation=rng.uniform(*p.fruit_elongation),
+            harmonics=(
+                rng.uniform(0, 0.07),
+                rng.uniform(0, np.pi),
+                rng.uniform(0, 0.05),
+                rng.uniform(0, np.pi),
+            ),
+            n_sepals=int(rng.integers(8, 12)),
+            calyx_ratio=rng.uniform(0.7, 1.05),
+            achene_rows=int(rng.integers(9, 15)),
+            achene_cols=int(rng.integers(12, 20)),
         )
         side = self.trusses[truss].side
-        direction = _unit(np.array([rng.normal(0, 0.5), side * rng.uniform(0.1, 0.8), -rng.uniform(0.4, 1.0)]))
+        direction = _unit(
+            np.array([rng.normal(0, 0.5), side * rng.uniform(0.1, 0.8), -rng.uniform(0.4, 1.0)])
+        )
         pedicel = direction * rng.uniform(*p.pedicel_length)
         hang = _unit(direction * rng.uniform(0.2, 0.8) + np.array([0, 0, -1.0]) + rng.normal(0, 0.2, 3))
-        fruit = Fruit(self.next_id, truss, shape, setting, age, rng.uniform(*p.ripening_per_week),
-                      pedicel, hang, rng.uniform(0, 2 * np.pi), rng.uniform(0, 2 * np.pi))
+        fruit = Fruit(
+            self.next_id,
+            truss,
+            shape,
+            setting,
+            age,
+            rng.uniform(*p.ripening_per_week),
+            pedicel,
+            hang,
+            rng.uniform(0, 2 * np.pi),
+            rng.uniform(0, 2 * np.pi),
+        )
         self.fruits[fruit.id] = fruit
         self.next_id += 1
         return fruit.id
@@ -208,12 +244,25 @@ class Row:
     def _new_leaf(self, plant: int) -> Leaf:
         rng, p = self.rng, self.p
         old = rng.random() < 0.1
-        front = (0.50, 0.42, 0.14) if old and rng.random() < 0.5 else (0.48, 0.20, 0.10) if old else \
-            tuple(np.array([0.14, 0.40, 0.10]) * rng.uniform(0.8, 1.2))
+        front = (
+            (0.50, 0.42, 0.14)
+            if old and rng.random() < 0.5
+            else (0.48, 0.20, 0.10)
+            if old
+            else tuple(np.array([0.14, 0.40, 0.10]) * rng.uniform(0.8, 1.2))
+        )
         back = tuple(np.clip(np.array(front) * 1.3 + 0.08, 0, 1))
-        return Leaf(plant, rng.uniform(-np.pi, np.pi), np.deg2rad(rng.uniform(30, 75)),
-                    rng.uniform(0.08, 0.20), np.deg2rad(rng.uniform(-5, 40)), rng.uniform(*p.leaflet_length),
-                    rng.uniform(2.0, 9.0), rng.uniform(-10.0, 10.0), (front, back))
+        return Leaf(
+            plant,
+            rng.uniform(-np.pi, np.pi),
+            np.deg2rad(rng.uniform(30, 75)),
+            rng.uniform(0.08, 0.20),
+            np.deg2rad(rng.uniform(-5, 40)),
+            rng.uniform(*p.leaflet_length),
+            rng.uniform(2.0, 9.0),
+            rng.uniform(-10.0, 10.0),
+            (front, back),
+        )
 
     def _flower_offset(self, side: int) -> np.ndarray:
         rng = self.rng
@@ -240,12 +289,16 @@ class Row:
         new = [self._add_fruit(int(rng.integers(len(self.trusses))), age=0.0) for _ in range(n_new)]
         keep = rng.random(len(self.leaves)) >= p.leaf_turnover
         self.leaves = [leaf for leaf, k in zip(self.leaves, keep) if k]
-        self.leaves += [self._new_leaf(int(rng.integers(len(self.crowns)))) for _ in range(int((~keep).sum()))]
+        self.leaves += [
+            self._new_leaf(int(rng.integers(len(self.crowns)))) for _ in range(int((~keep).sum()))
+        ]
         keep_f = rng.random(len(self.flowers)) >= 0.5
         self.flowers = [f for f, k in zip(self.flowers, keep_f) if k]
         for _ in range(int((~keep_f).sum())):
             t = int(rng.integers(len(self.trusses)))
-            self.flowers.append(Flower(t, self._flower_offset(self.trusses[t].side), rng.uniform(0.010, 0.014)))
+            self.flowers.append(
+                Flower(t, self._flower_offset(self.trusses[t].side), rng.uniform(0.010, 0.014))
+            )
         return new, harvested
 
     # --- this week's placement --------------------------------------------------------------
@@ -272,8 +325,16 @@ class Row:
             below = branches[fruit.truss] - np.array([0.0, 0.0, np.linalg.norm(fruit.pedicel)])
             calyx = free + fruit.settled
             rest.append(calyx + p.cluster_pull * (below - calyx))
-            poses.append(FruitPose(fruit.id, shape, fruit_frame(swing @ fruit.hang, fruit.spin), calyx,
-                                   fruit.ripeness(), fruit.blush_phase))
+            poses.append(
+                FruitPose(
+                    fruit.id,
+                    shape,
+                    fruit_frame(swing @ fruit.hang, fruit.spin),
+                    calyx,
+                    fruit.ripeness(),
+                    fruit.blush_phase,
+                )
+            )
             free_calyx[fruit.id] = free
         resolve_contacts(poses, p, np.array(rest).reshape(-1, 3))  # ... until they press on each other
         for pose in poses:  # and a fruit stays about where it settled
@@ -292,8 +353,9 @@ class Row:
         stem = (0.40, 0.50, 0.22)
         tubes = []
         for truss, b in zip(self.trusses, branches):
-            top = np.array([(truss.crown[0] + truss.lip[0]) / 2, truss.side * p.gutter_width / 4,
-                            p.gutter_height + 0.07])
+            top = np.array(
+                [(truss.crown[0] + truss.lip[0]) / 2, truss.side * p.gutter_width / 4, p.gutter_height + 0.07]
+            )
             first = bezier(truss.crown, top, truss.lip, 8)
             second = bezier(truss.lip, truss.lip + np.array([0, truss.side * 0.02, -0.004]), b, 6)[1:]
             tubes.append((np.concatenate([first, second]), 0.0018, stem))
@@ -307,12 +369,22 @@ class Row:
             tubes.append((np.stack([b, b + stub]), 0.0010, stem))
         for plant, azimuth, length, side in self.runners:
             crown = self.crowns[plant]
-            lip = np.array([crown[0] + 0.05 * np.cos(azimuth), side * (p.gutter_width / 2 + 0.004),
-                            p.gutter_height + 0.01])
-            tip = lip + np.array([rng.normal(0, 0.03) + 0.06 * np.cos(azimuth), side * rng.uniform(0.01, 0.05),
-                                  -length])
-            path = np.concatenate([bezier(crown, (crown + lip) / 2 + [0, 0, 0.04], lip, 6),
-                                   bezier(lip, lip + [0, side * 0.03, -0.02], tip, 8)[1:]])
+            lip = np.array(
+                [
+                    crown[0] + 0.05 * np.cos(azimuth),
+                    side * (p.gutter_width / 2 + 0.004),
+                    p.gutter_height + 0.01,
+                ]
+            )
+            tip = lip + np.array(
+                [rng.normal(0, 0.03) + 0.06 * np.cos(azimuth), side * rng.uniform(0.01, 0.05), -length]
+            )
+            path = np.concatenate(
+                [
+                    bezier(crown, (crown + lip) / 2 + [0, 0, 0.04], lip, 6),
+                    bezier(lip, lip + [0, side * 0.03, -0.02], tip, 8)[1:],
+                ]
+            )
             tubes.append((path, 0.0015, (0.60, 0.25, 0.20)))
         return tubes
 
@@ -324,7 +396,9 @@ class Row:
         crown = self.crowns[leaf.plant]
         out = np.array([np.cos(az), np.sin(az), 0.0])
         end = crown + leaf.petiole_length * (np.cos(el) * out + np.array([0, 0, np.sin(el)]))
-        ctrl = crown + np.array([0, 0, 0.8 * leaf.petiole_length * np.sin(el)]) + 0.2 * leaf.petiole_length * out
+        ctrl = (
+            crown + np.array([0, 0, 0.8 * leaf.petiole_length * np.sin(el)]) + 0.2 * leaf.petiole_length * out
+        )
         petiole = bezier(crown, ctrl, end, 8)
         tilt = leaf.blade_tilt + rng.normal(0, jitter)
         leaflets = []
@@ -339,8 +413,13 @@ class Row:
         return LeafPose(petiole, leaflets, leaf.colour)
 
 
-def resolve_contacts(poses: list[FruitPose], params: SynthParams, rest: np.ndarray | None = None,
-                     settle_iter: int = 60, max_iter: int = 2000) -> None:
+def resolve_contacts(
+    poses: list[FruitPose],
+    params: SynthParams,
+    rest: np.ndarray | None = None,
+    settle_iter: int = 60,
+    max_iter: int = 2000,
+) -> None:
     """Let fruit settle towards ``rest`` (calyx positions gravity pulls to), then push them
     apart (and off the gutter) until no proxy spheres overlap.
 

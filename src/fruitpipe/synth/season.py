@@ -53,7 +53,9 @@ def generate_season(params: SynthParams, seed: int) -> Season:
     # misalignment on moves the points rigidly and changes nothing else
     root = np.random.SeedSequence(seed)
     streams = root.spawn(1 + params.n_sessions)
-    misalign_streams = np.random.SeedSequence(entropy=root.entropy, spawn_key=(1 << 20,)).spawn(params.n_sessions)
+    misalign_streams = np.random.SeedSequence(entropy=root.entropy, spawn_key=(1 << 20,)).spawn(
+        params.n_sessions
+    )
     with timed(f"simulating {params.n_sessions} sessions of a {params.row_length:g} m row"):
         scenes = simulate(params, np.random.default_rng(streams[0]))
     start = dt.date.fromisoformat(params.start_date)
@@ -65,12 +67,18 @@ def generate_season(params: SynthParams, seed: int) -> Season:
         to_row = misalignment(params, np.random.default_rng(misalign_stream))
         with timed(f"scanning {name} ({len(scene.fruits)} fruit)"):
             scans, light = scan_session(scene, params, np.random.default_rng(stream), to_row)
-        sessions.append(Session(
-            name=name,
-            date=(start + dt.timedelta(days=i * params.days_between_sessions)).isoformat(),
-            role=params.roles[min(i, len(params.roles) - 1)],
-            format=params.formats[i % len(params.formats)],
-            scans=scans, to_row=to_row, fruits=scene.fruits,
-            new_ids=scene.new_ids, harvested_ids=scene.harvested_ids, light=light,
-        ))
+        sessions.append(
+            Session(
+                name=name,
+                date=(start + dt.timedelta(days=i * params.days_between_sessions)).isoformat(),
+                role=params.roles[min(i, len(params.roles) - 1)],
+                format=params.formats[i % len(params.formats)],
+                scans=scans,
+                to_row=to_row,
+                fruits=scene.fruits,
+                new_ids=scene.new_ids,
+                harvested_ids=scene.harvested_ids,
+                light=light,
+            )
+        )
     return Season(params, seed, sessions)

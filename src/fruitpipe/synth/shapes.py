@@ -15,14 +15,26 @@ import numpy as np
 
 # Albedo stops of fruit skin against local ripeness: green -> white -> pink -> red -> dark red.
 _RIPENESS_STOPS = np.array([0.0, 0.35, 0.5, 0.62, 0.8, 1.0])
-_SKIN_COLOURS = np.array([
-    [0.30, 0.52, 0.18], [0.62, 0.72, 0.42], [0.88, 0.85, 0.70],
-    [0.90, 0.55, 0.45], [0.80, 0.15, 0.12], [0.55, 0.05, 0.06],
-])
-_ACHENE_COLOURS = np.array([
-    [0.35, 0.55, 0.20], [0.55, 0.65, 0.30], [0.75, 0.72, 0.40],
-    [0.80, 0.70, 0.35], [0.78, 0.62, 0.25], [0.60, 0.45, 0.15],
-])
+_SKIN_COLOURS = np.array(
+    [
+        [0.30, 0.52, 0.18],
+        [0.62, 0.72, 0.42],
+        [0.88, 0.85, 0.70],
+        [0.90, 0.55, 0.45],
+        [0.80, 0.15, 0.12],
+        [0.55, 0.05, 0.06],
+    ]
+)
+_ACHENE_COLOURS = np.array(
+    [
+        [0.35, 0.55, 0.20],
+        [0.55, 0.65, 0.30],
+        [0.75, 0.72, 0.40],
+        [0.80, 0.70, 0.35],
+        [0.78, 0.62, 0.25],
+        [0.60, 0.45, 0.15],
+    ]
+)
 _PROFILE_T = np.linspace(0.0, 1.0, 257)
 
 
@@ -41,9 +53,16 @@ class Surface:
     def __len__(self) -> int:
         return int(self.xyz.shape[0])
 
-    def subset(self, keep: np.ndarray) -> "Surface":
-        return Surface(self.xyz[keep], self.normal[keep], self.albedo[keep], self.albedo_back[keep],
-                       self.reflectance[keep], self.instance[keep], self.two_sided[keep])
+    def subset(self, keep: np.ndarray) -> Surface:
+        return Surface(
+            self.xyz[keep],
+            self.normal[keep],
+            self.albedo[keep],
+            self.albedo_back[keep],
+            self.reflectance[keep],
+            self.instance[keep],
+            self.two_sided[keep],
+        )
 
 
 def concat(parts: list[Surface]) -> Surface:
@@ -52,8 +71,12 @@ def concat(parts: list[Surface]) -> Surface:
     if not parts:
         z3 = np.zeros((0, 3))
         return Surface(z3, z3, z3, z3, np.zeros(0), np.zeros(0, np.uint32), np.zeros(0, bool))
-    return Surface(*(np.concatenate([getattr(p, n) for p in parts]) for n in
-                     ("xyz", "normal", "albedo", "albedo_back", "reflectance", "instance", "two_sided")))
+    return Surface(
+        *(
+            np.concatenate([getattr(p, n) for p in parts])
+            for n in ("xyz", "normal", "albedo", "albedo_back", "reflectance", "instance", "two_sided")
+        )
+    )
 
 
 def _surface(xyz, normal, albedo, reflectance, instance=0, albedo_back=None) -> Surface:
@@ -101,9 +124,16 @@ class FruitShape:
     def max_radius(self) -> float:
         return self.radius / self.elongation
 
-    def grown(self, radius: float) -> "FruitShape":
-        return FruitShape(radius, self.elongation, self.harmonics, self.n_sepals, self.calyx_ratio,
-                          self.achene_rows, self.achene_cols)
+    def grown(self, radius: float) -> FruitShape:
+        return FruitShape(
+            radius,
+            self.elongation,
+            self.harmonics,
+            self.n_sepals,
+            self.calyx_ratio,
+            self.achene_rows,
+            self.achene_cols,
+        )
 
 
 def _profile(t: np.ndarray) -> np.ndarray:
@@ -145,8 +175,9 @@ def _sepal_height(shape: FruitShape, r: np.ndarray) -> np.ndarray:
     return z_fruit + 0.0012 + 0.004 * (r / reach) ** 2
 
 
-def fruit_local_surface(shape: FruitShape, ripeness: float, blush_phase: float, h: float,
-                        rng: np.random.Generator, fruit_id: int) -> tuple[Surface, Surface]:
+def fruit_local_surface(
+    shape: FruitShape, ripeness: float, blush_phase: float, h: float, rng: np.random.Generator, fruit_id: int
+) -> tuple[Surface, Surface]:
     """(body, calyx) samples in the fruit's own frame; the body carries ``fruit_id``."""
     # rings equally spaced in arc length along the mean meridian
     rho_mean = shape.max_radius * _profile(_PROFILE_T)
@@ -171,14 +202,16 @@ def fruit_local_surface(shape: FruitShape, ripeness: float, blush_phase: float, 
     skin = np.stack([np.interp(q, _RIPENESS_STOPS, _SKIN_COLOURS[:, c]) for c in range(3)], axis=1)
     seed = np.stack([np.interp(q, _RIPENESS_STOPS, _ACHENE_COLOURS[:, c]) for c in range(3)], axis=1)
     rows = np.floor(t * shape.achene_rows)
-    achene = (np.sin(np.pi * shape.achene_rows * t) ** 2 *
-              np.cos(0.5 * shape.achene_cols * phi + 0.5 * np.pi * rows) ** 2) > 0.55
+    achene = (
+        np.sin(np.pi * shape.achene_rows * t) ** 2
+        * np.cos(0.5 * shape.achene_cols * phi + 0.5 * np.pi * rows) ** 2
+    ) > 0.55
     albedo = np.where(achene[:, None], seed, skin)
     body = _surface(xyz, normal, albedo, 0.22 + 0.06 * q, fruit_id)
 
     # calyx: a star of sepals lying on the shoulder
     reach = shape.calyx_ratio * shape.max_radius
-    r = np.sqrt(rng.random(max(8, int(np.pi * reach**2 / h**2))) ) * reach
+    r = np.sqrt(rng.random(max(8, int(np.pi * reach**2 / h**2)))) * reach
     ang = rng.random(len(r)) * 2 * np.pi
     star = 0.35 + 0.65 * np.abs(np.cos(0.5 * shape.n_sepals * ang)) ** 1.5
     keep = r <= reach * star
@@ -212,8 +245,18 @@ def fruit_proxies(shape: FruitShape, k: int = 8) -> tuple[np.ndarray, np.ndarray
 
 
 # ------------------------------------------------------------------------------ sheets
-def leaflet_surface(base: np.ndarray, frame: np.ndarray, length: float, width: float, droop: float,
-                    cup: float, h: float, rng: np.random.Generator, albedo, albedo_back) -> Surface:
+def leaflet_surface(
+    base: np.ndarray,
+    frame: np.ndarray,
+    length: float,
+    width: float,
+    droop: float,
+    cup: float,
+    h: float,
+    rng: np.random.Generator,
+    albedo,
+    albedo_back,
+) -> Surface:
     """A curved, serrated ovate leaflet: midrib along frame[0], lateral frame[1], up frame[2]."""
     u = _stratified_1d(length, h, rng)
     v_all, u_all = [], []
@@ -235,8 +278,9 @@ def leaflet_surface(base: np.ndarray, frame: np.ndarray, length: float, width: f
     return _surface(base + local @ frame, n_local @ frame, albedo, 0.30, 0, albedo_back=albedo_back)
 
 
-def tube_surface(path: np.ndarray, radius: float, h: float, rng: np.random.Generator, albedo,
-                 reflectance: float = 0.3) -> Surface:
+def tube_surface(
+    path: np.ndarray, radius: float, h: float, rng: np.random.Generator, albedo, reflectance: float = 0.3
+) -> Surface:
     """A tube of constant radius along a polyline (petioles, peduncles, pedicels, runners, posts)."""
     seg = np.diff(path, axis=0)
     seglen = np.linalg.norm(seg, axis=1)
@@ -256,8 +300,16 @@ def tube_surface(path: np.ndarray, radius: float, h: float, rng: np.random.Gener
     return _surface(centre[ring] + radius * normal, normal, albedo, reflectance, 0)
 
 
-def rect_surface(origin: np.ndarray, edge_u: np.ndarray, edge_v: np.ndarray, h: float,
-                 rng: np.random.Generator, albedo, reflectance: float, bulge: float = 0.0) -> Surface:
+def rect_surface(
+    origin: np.ndarray,
+    edge_u: np.ndarray,
+    edge_v: np.ndarray,
+    h: float,
+    rng: np.random.Generator,
+    albedo,
+    reflectance: float,
+    bulge: float = 0.0,
+) -> Surface:
     """A planar (or, with ``bulge``, cylindrically domed across v) rectangle."""
     lu, lv = np.linalg.norm(edge_u), np.linalg.norm(edge_v)
     nu, nv = max(1, int(round(lu / h))), max(1, int(round(lv / h)))
@@ -272,8 +324,9 @@ def rect_surface(origin: np.ndarray, edge_u: np.ndarray, edge_v: np.ndarray, h: 
     return _surface(xyz, normal, albedo, reflectance, 0)
 
 
-def flower_surface(centre: np.ndarray, up: np.ndarray, radius: float, h: float,
-                   rng: np.random.Generator) -> Surface:
+def flower_surface(
+    centre: np.ndarray, up: np.ndarray, radius: float, h: float, rng: np.random.Generator
+) -> Surface:
     """A five-petalled white flower with a yellow centre, facing ``up``."""
     n = max(6, int(np.pi * radius**2 / h**2))
     r = np.sqrt(rng.random(n)) * radius
