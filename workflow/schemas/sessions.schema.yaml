@@ -34,4 +34,12 @@ properties:
     description: Empty, the path of a 4x4 matrix file, or `icp` (see registration).
     type: string
     default: ""
+  units:
+    description: >
+      Unit of the scan's coordinates, converted to metres at ingest: m (default, also when
+      empty or when the column is left out), cm or mm. E57 stores metres by its standard,
+      so an E57 row takes only m.
+    type: string
+    default: m
+    enum: ["", m, cm, mm]
 required: [session, date, scan]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 NAME = "ingest"
 HELP = "read an E57/PLY/LAS/LAZ scan (and its labels) into a Parquet point table"
@@ -18,17 +19,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "with one 'instance' column, one row per point in file order; "
         "omitted or empty: no labels",
     )
-    parser.add_argument("--out", required=True, metavar="OUT.parquet", help="point table to write")
+    parser.add_argument(
+        "--units",
+        default="m",
+        choices=["m", "cm", "mm"],
+        help="unit of the scan's coordinates, converted to metres (default m; E57 files are always m)",
+    )
+    parser.add_argument(
+        "--out",
+        required=True,
+        metavar="OUT.parquet",
+        help="point table to write; its name (without .parquet) names the session in warnings",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     from fruitpipe.io.points import write_points
     from fruitpipe.io.read import read_scan
+    from fruitpipe.io.units import unit_mismatch
     from fruitpipe.log import log, timed
 
     labels = args.labels or None
     with timed(f"read {args.scan}"):
-        table = read_scan(args.scan, labels)
+        table = read_scan(args.scan, labels, args.units)
     meta = table.metadata
     columns = ["x", "y", "z", "red", "green", "blue"]
     columns += [
@@ -44,6 +57,10 @@ def run(args: argparse.Namespace) -> int:
         meta["dropped_invalid"],
         ", ".join(columns),
     )
+    # E57 is metres by its standard, so no other unit could be given for it.
+    mismatch = None if meta["format"] == "e57" else unit_mismatch(table.xyz, args.units)
+    if mismatch:
+        log.warning("session %s (%s): %s", Path(args.out).stem, args.scan, mismatch)
     with timed(f"write {args.out}"):
         write_points(args.out, table)
     return 0

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from fruitpipe.errors import input_error
-from fruitpipe.io.read import GREY, RawScan, columns, grey, scale_to_uint8, scale_to_unit
+from fruitpipe.io.raw_scan import GREY, RawScan, columns, grey, scale_to_uint8, scale_to_unit
 from fruitpipe.log import log, progress
 
 CHUNK = 1 << 23  # points per read call: smaller scans are read in one go, larger ones with progress

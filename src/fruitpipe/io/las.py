@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from fruitpipe.errors import FruitpipeError, input_error
-from fruitpipe.io.read import RawScan, columns, grey, scale_to_uint8, scale_to_unit
+from fruitpipe.io.raw_scan import RawScan, columns, grey, scale_to_uint8, scale_to_unit
 from fruitpipe.log import progress
 
 CHUNK = 1 << 23  # points per read call: smaller files are read in one go, larger ones with progress

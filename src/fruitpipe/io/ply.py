@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from fruitpipe.errors import input_error
-from fruitpipe.io.read import RawScan, columns, grey, scale_to_uint8, scale_to_unit
+from fruitpipe.io.raw_scan import RawScan, columns, grey, scale_to_uint8, scale_to_unit
 
 COLOUR_NAMES = (("red", "green", "blue"), ("r", "g", "b"), ("diffuse_red", "diffuse_green", "diffuse_blue"))
 INTENSITY_NAMES = ("intensity", "scalar_intensity")

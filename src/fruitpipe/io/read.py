@@ -12,72 +12,28 @@ import hashlib
 import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from fruitpipe.errors import input_error
+from fruitpipe.io.e57 import read_e57
+from fruitpipe.io.labels import read_labels, to_instance
+from fruitpipe.io.las import read_las
+from fruitpipe.io.ply import read_ply
 from fruitpipe.io.points import PointTable
+from fruitpipe.io.raw_scan import RawScan
+from fruitpipe.io.units import METRES, PER_METRE, to_metres
 from fruitpipe.log import log
 
-GREY = 128  # colour of points whose file (or scan) stores none
 EMBEDDED = "embedded"
-SUFFIXES = (".e57", ".ply", ".las", ".laz")
-
-
-@dataclass
-class RawScan:
-    """All points of one file in file order; ``valid`` is the format's own validity flag."""
-
-    xyz: np.ndarray  # (N, 3) float64
-    rgb: np.ndarray  # (N, 3) uint8
-    intensity: np.ndarray | None  # (N,) float32 in [0, 1]
-    instance: np.ndarray | None  # (N,) embedded labels as stored (any numeric dtype)
-    valid: np.ndarray | None  # (N,) bool; None = the format flags nothing invalid
-    format: str
-    notes: dict[str, str] = field(default_factory=dict)  # extra metadata, e.g. colour depth
-
-    def __len__(self) -> int:
-        return int(self.xyz.shape[0])
-
-
-def columns(n: int, dtype: type) -> np.ndarray:
-    """An (n, 3) array stored column by column, so each of x/y/z (or r/g/b) is contiguous:
-    readers fill one field at a time and the Parquet writer takes the columns without copies."""
-    return np.empty((3, n), dtype).T
-
-
-def grey(n: int) -> np.ndarray:
-    """Mid grey for points without a colour, so they look neither ripe nor unripe."""
-    rgb = columns(n, np.uint8)
-    rgb.fill(GREY)
-    return rgb
-
-
-def scale_to_uint8(values: np.ndarray, low: float, high: float) -> np.ndarray:
-    """Map ``[low, high]`` linearly onto 0..255 (rounded half up, clipped), whatever the bit depth.
-
-    Fastest on one contiguous channel at a time (callers pass columns).
-    """
-    if high <= low:
-        return np.zeros(values.shape, dtype=np.uint8)
-    if low == 0 and high == 255 and values.dtype == np.uint8:
-        return values
-    if low == 0 and high == 65535 and values.dtype == np.uint16:
-        # round(v * 255 / 65535) = round(v / 257) = (v + 128) // 257 exactly, in integers.
-        return ((values.astype(np.uint32) + 128) // 257).astype(np.uint8)
-    scaled = (values.astype(np.float64) - low) * (255.0 / (high - low))
-    return np.clip(np.floor(scaled + 0.5), 0, 255).astype(np.uint8)
-
-
-def scale_to_unit(values: np.ndarray, low: float, high: float) -> np.ndarray:
-    """Map ``[low, high]`` linearly onto [0, 1] as float32 (clipped)."""
-    if high <= low:
-        return np.zeros(values.shape, dtype=np.float32)
-    scaled = np.subtract(values, low, dtype=np.float32)
-    scaled *= np.float32(1.0 / (high - low))
-    return np.clip(scaled, 0.0, 1.0, out=scaled)
+READERS: dict[str, Callable[[Path, bool], RawScan]] = {
+    ".e57": read_e57,
+    ".ply": read_ply,
+    ".las": read_las,
+    ".laz": read_las,
+}
+SUFFIXES = tuple(READERS)
 
 
 def finite_rows(xyz: np.ndarray) -> np.ndarray | None:
@@ -94,15 +50,6 @@ def finite_rows(xyz: np.ndarray) -> np.ndarray | None:
     return ok
 
 
-def _readers() -> dict[str, Callable[[Path, bool], RawScan]]:
-    # Imported here so that `fruitpipe --help` does not load pye57, laspy and plyfile.
-    from fruitpipe.io.e57 import read_e57
-    from fruitpipe.io.las import read_las
-    from fruitpipe.io.ply import read_ply
-
-    return {".e57": read_e57, ".ply": read_ply, ".las": read_las, ".laz": read_las}
-
-
 def sha256_of(path: Path, stop: threading.Event | None = None) -> str:
     """Hex SHA-256 of a file, read in 4 MiB blocks (hashlib releases the GIL on them).
 
@@ -117,15 +64,14 @@ def sha256_of(path: Path, stop: threading.Event | None = None) -> str:
     return digest.hexdigest()
 
 
-def read_scan(path: str | Path, labels: str | Path | None = None) -> PointTable:
-    """Read a scan (E57, PLY, LAS, LAZ) and its labels into a validated point table.
+def read_scan(path: str | Path, labels: str | Path | None = None, units: str = METRES) -> PointTable:
+    """Read a scan (E57, PLY, LAS, LAZ) and its labels into a validated point table in metres.
 
     ``labels`` is None (no ground truth), ``"embedded"`` (the file's per-point ``instance``
     field) or the path of a sidecar Parquet file with one ``instance`` column holding one
     row per point of the file, in file order, before any invalid point is dropped.
+    ``units`` is the unit of the file's coordinates (m, cm or mm; E57 is always metres).
     """
-    from fruitpipe.io.labels import read_labels, to_instance
-
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in SUFFIXES:
@@ -134,13 +80,19 @@ def read_scan(path: str | Path, labels: str | Path | None = None) -> PointTable:
         )
     if not path.is_file():
         raise input_error(path, "no such file")
+    if units not in PER_METRE:
+        raise input_error(path, f"unknown units {units!r} (expected one of {', '.join(PER_METRE)})")
+    if suffix == ".e57" and units != METRES:
+        raise input_error(
+            path, f"E57 coordinates are metres by the E57 standard, so units {units!r} cannot apply"
+        )
     embedded = labels is not None and str(labels) == EMBEDDED
     sidecar = read_labels(labels) if labels is not None and not embedded else None  # fail fast
     stop = threading.Event()
     with ThreadPoolExecutor(max_workers=1) as pool:
         digest = pool.submit(sha256_of, path, stop)  # overlaps the read; both mostly release the GIL
         try:
-            raw = _readers()[suffix](path, embedded)
+            raw = READERS[suffix](path, embedded)
         except BaseException:
             stop.set()
             raise
@@ -187,6 +139,7 @@ def read_scan(path: str | Path, labels: str | Path | None = None) -> PointTable:
             n_flagged,
             n_nonfinite,
         )
+    to_metres(raw.xyz, units)
     pick = (lambda a: a) if dropped == 0 else (lambda a: a[keep])  # noqa: E731
     metadata = {
         "source": str(path),
@@ -200,6 +153,8 @@ def read_scan(path: str | Path, labels: str | Path | None = None) -> PointTable:
         "labels": "none" if labels is None else (EMBEDDED if embedded else str(labels)),
         **raw.notes,
     }
+    if units != METRES:
+        metadata["source_units"] = units
     table = PointTable(
         xyz=pick(raw.xyz),
         rgb=pick(raw.rgb),
