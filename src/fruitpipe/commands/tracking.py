@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from fruitpipe.settings import add_settings_argument
+
 NAME = "tracking"
-HELP = "score the tracks each matcher's links make (whole tracks, ID switches, fragmentations)"
+HELP = "score the tracks each matcher's links make (whole tracks, ID switches, HOTA, IDF1)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -34,14 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar=("NAME", "LINKS"),
         help="a matcher name followed by its links per session after the first; repeatable",
     )
-    parser.add_argument(
-        "--tau",
-        type=float,
-        default=0.5,
-        help="point IoU above which a predicted fruit stands for a GT fruit (default 0.5)",
-    )
-    parser.add_argument("--max-gap", type=int, default=1)
-    parser.add_argument("--gap-distance", type=float, default=0.03)
+    add_settings_argument(parser, "growth (max_gap, gap_distance, tracking_tau)")
     parser.add_argument("--out", type=Path, required=True, help="results/metrics/tracking.csv")
 
 
@@ -57,15 +52,19 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.io.matches import read_matches
     from fruitpipe.io.points import read_points
     from fruitpipe.log import timed
-    from fruitpipe.metrics.association import point_iou_pairs, tie_predictions
-    from fruitpipe.metrics.tracking import score_tracks
+    from fruitpipe.metrics.association import dense, point_iou_pairs, tie_predictions
+    from fruitpipe.metrics.tracking import Frame, score_tracks, trackeval_scores
+    from fruitpipe.settings import build, read_settings
 
+    growth = read_settings(args.settings, "tracking")["growth"]
+    tau = float(growth["tracking_tau"])
+    rule = build(GapRule, {key: growth[key] for key in ("max_gap", "gap_distance")}, "growth")
     sessions = args.session
     n = len(sessions)
     if len(args.points) != n or len(args.fruits) != n or (args.instances and len(args.instances) != n):
         raise FruitpipeError("--points, --fruits and --instances need one file per session")
     fruits = {s: read_fruits(f) for s, f in zip(sessions, args.fruits)}
-    presence, gt_of = [], {}
+    presence, gt_of, weeks = [], {}, {}
     for i, session in enumerate(sessions):
         points = read_points(args.points[i])
         if points.instance is None:
@@ -77,9 +76,12 @@ def run(args: argparse.Namespace) -> int:
         if args.instances:
             pred, _ = read_instances(args.instances[i], len(gt))
             pairs = point_iou_pairs(gt, pred.astype(np.int64), gt_ids, pred_ids)
-            gt_of[session] = dict(zip(pred_ids, tie_predictions(pairs, len(pred_ids), args.tau, gt_ids)))
+            gt_of[session] = dict(zip(pred_ids, tie_predictions(pairs, len(pred_ids), tau, gt_ids)))
+            iou = dense(pairs, len(gt_ids), len(pred_ids))
         else:
             gt_of[session] = dict(zip(pred_ids, pred_ids))
+            iou = (gt_ids[:, None] == pred_ids[None, :]).astype(np.float64)
+        weeks[session] = (gt_ids, pred_ids, iou)
     presence = pd.DataFrame(presence, columns=["session", "gt_id"])
     rows = []
     for method, *links in args.method:
@@ -87,15 +89,23 @@ def run(args: argparse.Namespace) -> int:
             raise FruitpipeError(f"--method {method}: needs {n - 1} links files, got {len(links)}")
         with timed(f"tracks of {method} on {args.instances_name}"):
             link_tables = {s: read_matches(p) for s, p in zip(sessions[1:], links)}
-            tracks = chain_tracks(sessions, fruits, link_tables, GapRule(args.max_gap, args.gap_distance))
+            tracks = chain_tracks(sessions, fruits, link_tables, rule)
             tracks["gt_id"] = [gt_of[s].get(f, 0) for s, f in zip(tracks["session"], tracks["fruit_id"])]
             observed = tracks[tracks["gt_id"] > 0].drop_duplicates(["session", "gt_id"])
+            track_of = dict(zip(zip(tracks["session"], tracks["fruit_id"]), tracks["track_id"]))
+            frames = []
+            for session, (gt_ids, pred_ids, iou) in weeks.items():
+                track_ids = np.array([track_of[(session, int(f))] for f in pred_ids], np.int64)
+                if len(np.unique(track_ids)) < len(track_ids):
+                    raise FruitpipeError(f"--method {method}: links give two fruit of {session} one track")
+                frames.append(Frame(gt_ids, track_ids, iou))
             rows.append(
                 {
                     "method": method,
                     "instances": args.instances_name,
                     "sessions": n,
                     **score_tracks(presence, observed, sessions),
+                    **trackeval_scores(frames, tau),
                 }
             )
     table = pd.DataFrame(rows)
