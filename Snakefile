@@ -7,11 +7,27 @@
 # The base configuration is config/config.yaml beside this file (so --directory runs
 # share it); --configfile and --config override its keys. Every output path is relative
 # to the working directory. See README.md, section "The pipeline".
+import shlex
+import shutil
+import sys
 from pathlib import Path
 
+from snakemake.exceptions import WorkflowError
 from snakemake.utils import min_version, validate
 
 min_version("9.0")
+
+# The jobs run `fruitpipe`: the one installed beside this Snakemake, put first on the jobs'
+# PATH (so `.venv/bin/snakemake` works without activating the environment), else the one
+# on PATH.
+ENVIRONMENT_BIN = Path(sys.executable).parent
+if (ENVIRONMENT_BIN / "fruitpipe").is_file():
+    shell.prefix(f'set -euo pipefail; export PATH={shlex.quote(str(ENVIRONMENT_BIN))}:"$PATH"; ')
+elif shutil.which("fruitpipe") is None:
+    raise WorkflowError(
+        "fruitpipe is not installed beside this snakemake nor on PATH: run .venv/bin/snakemake,"
+        " or put the environment on PATH first (source .venv/bin/activate)"
+    )
 
 
 configfile: Path(workflow.snakefile).parent / "config" / "config.yaml"
@@ -23,31 +39,30 @@ validate(config, "workflow/schemas/config.schema.yaml")
 report: "workflow/report/workflow.rst"
 
 
-# rules/common.smk and rules/common_<stage>.smk hold Python only (input functions, settings);
-# the other files hold the rules of one stage each, included in pipeline order so a file
-# may refer to the rules of earlier stages (any stage not listed follows in name order).
-RULES_DIR = Path(workflow.snakefile).parent / "rules"
-PIPELINE_ORDER = ["synth", "ingest", "register", "segment", "reid", "learned_reid", "growth", "report"]
+# rules/common.smk and rules/common_<stage>.smk hold Python only (input functions, settings,
+# each stage's <stage>_targets()); the other files hold the rules of one stage each, in
+# pipeline order, so a rule may refer to the rules of earlier stages (rules.NAME).
 
 
 include: "rules/common.smk"
-
-
-for python_file in sorted(RULES_DIR.glob("common_*.smk")):
-
-    include: str(python_file)
-
-
-for stage_file in sorted(
-    (p for p in RULES_DIR.glob("*.smk") if not p.stem.startswith("common")),
-    key=lambda p: (PIPELINE_ORDER.index(p.stem) if p.stem in PIPELINE_ORDER else len(PIPELINE_ORDER), p.stem),
-):
-
-    include: str(stage_file)
+include: "rules/common_register.smk"
+include: "rules/common_segment.smk"
+include: "rules/common_reid.smk"
+include: "rules/common_learned_reid.smk"
+include: "rules/common_growth.smk"
+include: "rules/common_report.smk"
+include: "rules/synth.smk"
+include: "rules/ingest.smk"
+include: "rules/register.smk"
+include: "rules/segment.smk"
+include: "rules/reid.smk"
+include: "rules/learned_reid.smk"
+include: "rules/growth.smk"
+include: "rules/report.smk"
 
 
 rule all:
-    """Every end product the stages registered in ALL_TARGETS."""
+    """Every end product of every stage (all_targets() in rules/common.smk)."""
     default_target: True
     input:
-        ALL_TARGETS,
+        all_targets(),

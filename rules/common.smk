@@ -2,10 +2,13 @@
 #
 # Names the stage files rely on (keep them stable):
 #   SESSIONS                   DataFrame indexed by session id, sorted by date; text columns
-#                              date (ISO), scan, labels, role, transform ("" when empty), plus
-#                              any extra columns of the sheet. Paths are as relative to the
+#                              date (ISO), scan, labels, role, transform ("" when empty),
+#                              units (m, cm or mm; m when empty), plus any extra columns of
+#                              the sheet. Paths are as relative to the
 #                              working directory as the sheet wrote them (normalised).
-#   ALL_TARGETS                end products; a stage file appends its own, `all` builds them.
+#   all_targets()              what `all` builds: stage_targets() and the report's figures.
+#   stage_targets()            end products of the stages before the report, gathered from
+#                              the <stage>_targets() function of each rules/common_<stage>.smk.
 #   TRAINING_GPUS              the `gpu` resource of training rules (config cluster.training_gpus).
 #   scan_file(wildcards)       the session's scan, wrapped in ancient() unless synth writes it.
 #   labels_inputs(wildcards)   [] or [the sidecar labels file], for input:.
@@ -16,17 +19,23 @@
 #   evaluated_sessions()       labelled test sessions whose predecessor is labelled too.
 #   training_pairs(*roles)     consecutive (previous, current) labelled pairs whose roles
 #                              are both in roles (default train, val), in date order.
-#   code(*paths)               files under src/fruitpipe (a module, or a package folder for
-#                              all its modules) plus CORE_CODE, as tracked inputs: a code
-#                              change re-runs exactly the jobs that list it.
+#   code_of(command)           the source files a step runs, as tracked inputs: the import
+#                              closure of the entry point and of the step module (e.g.
+#                              "commands/describe.py"), so a code change re-runs exactly the
+#                              jobs whose step imports the changed file.
 #   synth_outputs(column)      the sheet's scan or labels files under the synth out_dir.
+#   step_settings(*keys)       the config sections a step reads ("baselines.riccardi"), as the
+#                              JSON of its --settings (config layout; the Snakefile's validate
+#                              has filled every default, the step checks them again).
 # wildcard_constraints restricts {session} to the sheet's ids.
 #
 # The sheet is checked here, when the workflow is parsed, so a bad row stops the run
 # before any job starts; every message names the sheet, the line and the session.
 
+import ast
 import csv
 import datetime
+import functools
 import json
 import os
 import re
@@ -40,7 +49,7 @@ from snakemake.utils import validate
 REPO_DIR = Path(workflow.snakefile).resolve().parent.parent  # this file is rules/common.smk
 SCHEMA_DIR = REPO_DIR / "workflow" / "schemas"
 PACKAGE_DIR = REPO_DIR / "src" / "fruitpipe"
-SHEET_COLUMNS = ["session", "date", "scan", "labels", "role", "transform"]
+SHEET_COLUMNS = ["session", "date", "scan", "labels", "role", "transform", "units"]
 PATH_COLUMNS = {"scan": "scan file", "labels": "labels file", "transform": "transform file"}
 NOT_PATHS = {"", "embedded", "icp"}
 
@@ -79,6 +88,9 @@ def _row_problem(record, synth_dir):
         datetime.date.fromisoformat(record["date"])
     except ValueError:
         return f"date: {record['date']!r} is not a calendar date (YYYY-MM-DD)"
+    if record["scan"].lower().endswith(".e57") and record["units"] not in ("", "m"):
+        return (f"units: {record['units']!r} cannot apply to an E57 scan, whose coordinates are"
+                " metres by the E57 standard (leave units empty or m)")
     for column, what in PATH_COLUMNS.items():
         path = record[column]
         if path not in NOT_PATHS and not os.path.exists(path) and not _under(path, synth_dir):
@@ -106,6 +118,7 @@ def load_sessions(sheet, synth_dir):
         for column in PATH_COLUMNS:
             if record[column] not in NOT_PATHS:
                 record[column] = os.path.normpath(record[column])
+        record["units"] = record["units"] or "m"
         records.append(record)
     frame = pd.DataFrame(records)
     frame = frame[SHEET_COLUMNS + [c for c in frame.columns if c not in SHEET_COLUMNS]]
@@ -119,10 +132,9 @@ def load_sessions(sheet, synth_dir):
 
 
 # GPUs a training job asks the cluster for (resource `gpu`); 0 trains on CPU.
-TRAINING_GPUS = int(config.get("cluster", {}).get("training_gpus", 0))
+TRAINING_GPUS = config["cluster"]["training_gpus"]
 SYNTH_DIR = os.path.normpath(config["synth"]["out_dir"]) if "synth" in config else None
 SESSIONS = load_sessions(config["sessions"], SYNTH_DIR)
-ALL_TARGETS = []
 
 wildcard_constraints:
     session="|".join(re.escape(session) for session in SESSIONS.index),
@@ -190,22 +202,75 @@ def training_pairs(*roles):
     return pairs
 
 
-CORE_CODE = ("cli.py", "errors.py", "log.py", "io/atomic.py", "io/parquet.py")
+@functools.cache
+def _module_file(module):
+    """The file of a fruitpipe module or package (its __init__.py), or None (not fruitpipe's,
+    or a name imported from a module rather than a module)."""
+    parts = module.split(".")
+    if parts[0] != PACKAGE_DIR.name:
+        return None
+    path = PACKAGE_DIR.joinpath(*parts[1:])
+    for candidate in (path.with_suffix(".py"), path / "__init__.py"):
+        if candidate.is_file():
+            return candidate
+    return None
 
 
-def code(*paths):
-    """Source files of the package that a rule runs, listed as inputs (every step also runs
-    the CORE_CODE modules: the entry point, errors, logging and the file writers)."""
-    files = []
-    for relative in CORE_CODE + paths:
-        path = PACKAGE_DIR / relative
-        if path.is_dir():
-            files.extend(str(p) for p in sorted(path.rglob("*.py")))
-        elif path.is_file():
-            files.append(str(path))
-        else:
-            raise WorkflowError(f"code(): {path} does not exist")
-    return list(dict.fromkeys(files))
+def _statements(nodes):
+    """Every statement in nodes and in their blocks, nested to any depth (imports are
+    statements, so the expressions need not be walked)."""
+    for node in nodes:
+        yield node
+        for block in ("body", "orelse", "finalbody", "handlers", "cases"):
+            yield from _statements(getattr(node, block, ()))
+
+
+@functools.cache
+def _imported_files(path):
+    """Files of the fruitpipe modules one file imports, anywhere in it (functions included),
+    with the packages whose __init__.py each import runs."""
+    modules = []
+    for node in _statements(ast.parse(path.read_text(encoding="utf-8"), filename=str(path)).body):
+        if isinstance(node, ast.Import):
+            modules += [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                raise WorkflowError(f"{path}, line {node.lineno}: relative import (code_of() follows absolute ones)")
+            modules += [node.module] + [f"{node.module}.{alias.name}" for alias in node.names]
+    files = set()
+    for module in modules:
+        parts = module.split(".")
+        files.update(_module_file(".".join(parts[:i])) for i in range(1, len(parts) + 1))
+    return frozenset(files - {None})
+
+
+def code_of(command):
+    """The source files that `fruitpipe STEP` runs for the step module ``command`` (a path under
+    src/fruitpipe, e.g. "commands/describe.py"): the import closure of the entry point and of
+    the module, as tracked inputs, so a code change re-runs exactly the jobs that import it.
+
+    The entry point imports every step module to build its parser, but runs only one; the
+    other steps are not part of a job's code."""
+    start = PACKAGE_DIR / command
+    if not start.is_file():
+        raise WorkflowError(f"code_of(): {start} does not exist")
+    seen, todo = set(), [PACKAGE_DIR / "cli.py", start]
+    while todo:
+        path = todo.pop()
+        if path not in seen:
+            seen.add(path)
+            todo += _imported_files(path)
+    return sorted(str(path) for path in seen)
+
+
+def stage_targets():
+    """End products of every stage but the report (which draws the tables among them)."""
+    return [*register_targets(), *segment_targets(), *reid_targets(), *growth_targets()]
+
+
+def all_targets():
+    """What `all` builds; each stage's targets come from a function, not from include order."""
+    return [*stage_targets(), *report_targets()]
 
 
 def synth_outputs(column):
@@ -215,7 +280,14 @@ def synth_outputs(column):
     return [p for p in SESSIONS[column] if p not in NOT_PATHS and _under(p, SYNTH_DIR)]
 
 
-def synth_settings():
-    """``--set key=value`` options for the preset overrides (values as JSON, which YAML reads)."""
-    overrides = config["synth"].get("overrides", {})
-    return " ".join(f"--set {shlex.quote(f'{key}={json.dumps(value)}')}" for key, value in sorted(overrides.items()))
+def step_settings(*keys):
+    """The ``--settings`` of a step: the config sections it reads (dotted keys), in config layout,
+    as JSON. Only what the step reads, so a change re-runs only the jobs that read it."""
+    picked = {}
+    for key in keys:
+        *parents, last = key.split(".")
+        source, target = config, picked
+        for part in parents:
+            source, target = source[part], target.setdefault(part, {})
+        target[last] = source[last]
+    return json.dumps(picked, sort_keys=True)

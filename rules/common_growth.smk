@@ -4,9 +4,9 @@
 # (predicted -> predicted), unlike the evaluation's matches, whose previous side is always
 # ground truth. For ground-truth instances the two are the same files.
 
-GROWTH = config.get("growth", {})
-GROWTH_METHOD = GROWTH.get("method", "attention")
-GROWTH_INSTANCES = GROWTH.get("instances", "minkpanoptic")
+GROWTH = config["growth"]
+GROWTH_METHOD = GROWTH["method"]
+GROWTH_INSTANCES = GROWTH["instances"]
 
 
 def growth_sessions():
@@ -87,3 +87,13 @@ def tracking_args(wildcards, input):
     for method in REID_METHODS:
         parts += ["--method", method, *(link_file(method, GROWTH_INSTANCES, s) for s in sessions[1:])]
     return " ".join(shlex.quote(str(p)) for p in parts)
+
+
+def growth_targets():
+    """Growth tables and inspection clouds (two sessions or more), track scores (two labelled)."""
+    targets = []
+    if len(growth_sessions()) > 1:
+        targets += ["results/growth/fruits.csv", *expand("results/inspect/{session}.laz", session=growth_sessions())]
+    if len(tracking_sessions()) > 1:
+        targets.append("results/metrics/tracking.csv")
+    return targets

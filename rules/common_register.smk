@@ -47,3 +47,9 @@ def registration_settings():
     """The estimate's knobs from the config section, as `--name value` options."""
     return " ".join(f"--{knob.replace('_', '-')} {shlex.quote(str(REGISTRATION[knob]))}"
                     for knob in REGISTRATION_KNOBS if knob in REGISTRATION)
+
+
+def register_targets():
+    """Every session's aligned points and its registration report."""
+    return expand("results/points/{session}.parquet", session=SESSIONS.index) + expand(
+        "results/registration/{session}.json", session=SESSIONS.index)

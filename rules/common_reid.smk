@@ -1,15 +1,13 @@
 # Settings and input functions of rules/reid.smk (Python only: Snakemake's lint wants rule
 # files free of function definitions). The Snakefile includes it after rules/common.smk.
 
-REID_EVAL = config.get("reid_eval", {})
-REID_METHODS = list(REID_EVAL.get("methods", ["nn", "riccardi"]))
-REID_INSTANCES = list(REID_EVAL.get("instances", ["ground_truth"]))
+REID_EVAL = config["reid_eval"]
+REID_METHODS = list(REID_EVAL["methods"])
+REID_INSTANCES = list(REID_EVAL["instances"])
 # Level names as the paper writes them (0.05, 0.10, ...); finer levels keep their digits.
 REID_LEVELS = [f"{float(level):.2f}" if round(float(level), 2) == float(level) else repr(float(level))
-               for level in REID_EVAL.get("levels", [0.05, 0.10, 0.15, 0.20, 0.25, 0.30])]
-REID_IOU_MODE = REID_EVAL.get("iou_mode", "points")
-NN_SETTINGS = config.get("baselines", {}).get("nn", {})
-RICCARDI_SETTINGS = config.get("baselines", {}).get("riccardi", {})
+               for level in REID_EVAL["levels"]]
+REID_IOU_MODE = REID_EVAL["iou_mode"]
 
 
 def _gt_fruits(session):
@@ -50,13 +48,13 @@ def _level_inputs(wildcards):
 
 
 def _level_args(wildcards):
-    """The IoU mode and the options naming the inputs of :func:`_level_inputs` (none at level GT,
-    so a change of ``iou_mode`` re-runs only the IoU levels)."""
+    """The settings (the IoU mode) and the options naming the inputs of :func:`_level_inputs` (none
+    at level GT, so a change of ``iou_mode`` re-runs only the IoU levels)."""
     inputs = _level_inputs(wildcards)
     if not inputs:
         return ""
     named = " ".join(f"--{name.replace('_', '-')} {shlex.quote(path)}" for name, path in inputs.items())
-    return f"--iou-mode {REID_IOU_MODE} {named}"
+    return f"--settings {shlex.quote(step_settings('reid_eval.iou_mode'))} {named}"
 
 
 def reid_metric_files():
@@ -71,3 +69,8 @@ def reid_metric_files():
             files += expand("results/metrics/reid/{method}/{instances}/{session}/{level}.csv",
                             method=method, instances=instances, session=sessions, level=levels)
     return files
+
+
+def reid_targets():
+    """The re-identification scores, when a test pair can be scored."""
+    return ["results/reid_metrics.csv"] if evaluated_sessions() else []

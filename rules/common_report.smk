@@ -1,9 +1,8 @@
 # Settings and input functions of rules/report.smk (Python only). The report draws what the
-# other stages are set to build: a figure exists when its table is among ALL_TARGETS, so a
-# workflow without ground truth or without growth tables still gets a report of the rest.
+# other stages are set to build: a figure exists when its table is among stage_targets(), so
+# a workflow without ground truth or without growth tables still gets a report of the rest.
 
-REPORT = config.get("report", {})
-REPORT_CODE = ["commands/plot.py", "plots/__init__.py", "plots/style.py", "plots/inputs.py", "io/csv_tables.py"]
+REPORT = config["report"]
 REPORT_TABLES = {  # report name: (source table, title, note)
     "reid_metrics": ("results/reid_metrics.csv", "Re-identification scores",
                      "One row per method, instances source, level, session pair and protocol, in percent; "
@@ -15,7 +14,7 @@ REPORT_TABLES = {  # report name: (source table, title, note)
     "tracking": ("results/metrics/tracking.csv", "Track scores",
                  "Ground-truth fruit whose whole history is one track, ID switches and fragmentations per method."),
 }
-REPORT_TABLE_TRIGGERS = {  # a table is drawn when the stage registered this target
+REPORT_TABLE_TRIGGERS = {  # a table is drawn when its stage builds this target
     "reid_metrics": "results/reid_metrics.csv",
     "segmentation_metrics": "results/segmentation_metrics.csv",
     "weekly": "results/growth/fruits.csv",
@@ -25,16 +24,17 @@ REPORT_TABLE_TRIGGERS = {  # a table is drawn when the stage registered this tar
 
 def report_tables():
     """Names of the tables whose stage is part of this run."""
-    return [name for name, target in REPORT_TABLE_TRIGGERS.items() if target in ALL_TARGETS]
+    targets = stage_targets()
+    return [name for name, target in REPORT_TABLE_TRIGGERS.items() if target in targets]
 
 
 def report_match_pictures():
     """One top-down picture per scored method, instances source and evaluated session."""
-    if "results/reid_metrics.csv" not in ALL_TARGETS:
+    if "results/reid_metrics.csv" not in reid_targets():
         return []
     return expand("results/report/matches/{method}/{instances}/{session}.png",
-                  method=REPORT.get("match_methods", REID_METHODS),
-                  instances=REPORT.get("match_instances", REID_INSTANCES), session=evaluated_sessions())
+                  method=REPORT["match_methods"] or REID_METHODS,
+                  instances=REPORT["match_instances"] or REID_INSTANCES, session=evaluated_sessions())
 
 
 def report_targets():
@@ -67,14 +67,14 @@ def report_match_inputs(wildcards):
 
 
 def report_match_args(wildcards, input):
-    """Options of ``fruitpipe plot matches`` for the inputs above and the section knobs."""
+    """Options of ``fruitpipe plot matches`` for the inputs above and its settings (the section
+    knobs, and for predicted instances how they are tied to ground truth)."""
     parts = ["--previous-session", previous_session(wildcards.session)]
     for name in ("gt_fruits", "predicted_instances"):
         if name in input.keys():
             parts += [f"--{name.replace('_', '-')}", input[name]]
+    keys = ["report.section_start", "report.section_length", "report.max_points"]
     if wildcards.instances != "ground_truth":
-        parts += ["--iou-mode", REID_IOU_MODE, "--level", str(REPORT.get("match_level", 0.10))]
-    start = REPORT.get("section_start")
-    if start is not None:
-        parts += ["--section-start", str(start)]
+        keys += ["reid_eval.iou_mode", "report.match_level"]
+    parts += ["--settings", step_settings(*keys)]
     return " ".join(shlex.quote(str(p)) for p in parts)

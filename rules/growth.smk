@@ -1,19 +1,12 @@
 # Season-long tracks and what agronomists read: CSV growth tables, inspection clouds, and
 # (with ground truth) scores of the tracks themselves.
 
-if len(growth_sessions()) > 1:
-    ALL_TARGETS.append("results/growth/fruits.csv")
-    ALL_TARGETS.extend(expand("results/inspect/{session}.laz", session=growth_sessions()))
-if len(tracking_sessions()) > 1:
-    ALL_TARGETS.append("results/metrics/tracking.csv")
-
-
 use rule match_nn as link_nn with:
     input:
         previous=_previous_fruits,
         current="results/fruits/{instances}/{session}.parquet",
         threshold=rules.tune_nn.output.threshold,
-        code=code("commands/match.py", "baselines/nearest.py", "assign.py", "io/matches.py", "io/fruits.py"),
+        code=code_of("commands/match.py"),
     output:
         matches="results/links/nn/{instances}/{session}.parquet",
     log:
@@ -24,7 +17,7 @@ use rule match_riccardi as link_riccardi with:
     input:
         previous=_previous_fruits,
         current="results/fruits/{instances}/{session}.parquet",
-        code=code("commands/match.py", "baselines/riccardi.py", "assign.py", "io/matches.py", "io/fruits.py"),
+        code=code_of("commands/match.py"),
     output:
         matches="results/links/riccardi/{instances}/{session}.parquet",
     log:
@@ -36,7 +29,7 @@ use rule match_attention as link_attention with:
         previous=_previous_descriptors,
         current="results/descriptors/{instances}/{session}.parquet",
         model=rules.train_matcher.output.model,
-        code=code("commands/reid.py", "torch_setup.py", "reid", "assign.py", "io/matches.py"),
+        code=code_of("commands/reid.py"),
     output:
         matches="results/links/attention/{instances}/{session}.parquet",
     log:
@@ -47,7 +40,7 @@ rule growth:
     """Tracks of the configured matcher over the season, and the three growth tables."""
     input:
         unpack(growth_inputs),
-        code=code("growth", "commands/growth.py", "io/fruits.py", "io/points.py", "io/matches.py", "io/instances.py"),
+        code=code_of("commands/growth.py"),
     output:
         fruits="results/growth/fruits.csv",
         weekly="results/growth/weekly.csv",
@@ -59,8 +52,7 @@ rule growth:
         files=growth_args,
         method=GROWTH_METHOD,
         instances=GROWTH_INSTANCES,
-        max_gap=GROWTH.get("max_gap", 1),
-        gap_distance=GROWTH.get("gap_distance", 0.03),
+        settings=step_settings("growth.max_gap", "growth.gap_distance"),
         out_dir=lambda wildcards, output: os.path.dirname(output.fruits),
     threads: 1
     resources:
@@ -68,7 +60,7 @@ rule growth:
         runtime=10,
     shell:
         "fruitpipe growth {params.files} --method {params.method} --instances-name {params.instances}"
-        " --max-gap {params.max_gap} --gap-distance {params.gap_distance} --out-dir {params.out_dir:q}"
+        " --settings {params.settings:q} --out-dir {params.out_dir:q}"
         " 2> {log:q}"
 
 
@@ -79,7 +71,7 @@ rule inspect:
         instances=lambda wildcards: ([] if GROWTH_INSTANCES == "ground_truth"
                                      else f"results/instances/{GROWTH_INSTANCES}/{wildcards.session}.parquet"),
         tracks=rules.growth.output.fruits,
-        code=code("commands/inspect.py", "io/inspection.py", "io/points.py", "io/instances.py", "io/csv_tables.py"),
+        code=code_of("commands/inspect.py"),
     output:
         laz="results/inspect/{session}.laz",
     log:
@@ -99,8 +91,7 @@ rule tracking:
     """Whole tracks, ID switches and fragmentations of every matcher's tracks (labelled sessions)."""
     input:
         unpack(tracking_inputs),
-        code=code("commands/tracking.py", "growth/tracks.py", "metrics/tracking.py", "metrics/association.py",
-                  "io/fruits.py", "io/points.py", "io/matches.py", "io/instances.py"),
+        code=code_of("commands/tracking.py"),
     output:
         table="results/metrics/tracking.csv",
     log:
@@ -108,13 +99,11 @@ rule tracking:
     params:
         files=tracking_args,
         instances=GROWTH_INSTANCES,
-        tau=GROWTH.get("tracking_tau", 0.5),
-        max_gap=GROWTH.get("max_gap", 1),
-        gap_distance=GROWTH.get("gap_distance", 0.03),
+        settings=step_settings("growth.max_gap", "growth.gap_distance", "growth.tracking_tau"),
     threads: 1
     resources:
         mem_mb=lambda wildcards, input: max(2000, int(3 * input.size_mb)),
         runtime=10,
     shell:
-        "fruitpipe tracking {params.files} --instances-name {params.instances} --tau {params.tau}"
-        " --max-gap {params.max_gap} --gap-distance {params.gap_distance} --out {output.table:q} 2> {log:q}"
+        "fruitpipe tracking {params.files} --instances-name {params.instances} --settings {params.settings:q}"
+        " --out {output.table:q} 2> {log:q}"

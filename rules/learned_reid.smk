@@ -13,8 +13,7 @@ rule train_matcher:
         previous_fruits=matcher_training((0, "fruits")),
         current_points=matcher_training((1, "points")),
         current_fruits=matcher_training((1, "fruits")),
-        code=code("commands/reid.py", "torch_setup.py", "reid", "sparse", "metrics/reid.py", "assign.py",
-                  "io/points.py", "io/fruits.py"),
+        code=code_of("commands/reid.py"),
     output:
         model="results/models/matcher.pt",
         summary="results/models/matcher.json",
@@ -23,7 +22,7 @@ rule train_matcher:
     benchmark:
         "results/benchmarks/train_matcher/train_matcher.tsv"
     params:
-        settings=reid_train_flags(),
+        settings=step_settings("reid"),
         seed=config["seed"],
     threads: 2
     resources:
@@ -33,7 +32,7 @@ rule train_matcher:
     shell:
         "fruitpipe reid train --previous-points {input.previous_points:q} --previous-fruits {input.previous_fruits:q}"
         " --current-points {input.current_points:q} --current-fruits {input.current_fruits:q}"
-        " --train-seed {params.seed} {params.settings} --threads {threads}"
+        " --train-seed {params.seed} --settings {params.settings:q} --threads {threads}"
         " --out {output.model:q} --summary {output.summary:q} 2> {log:q}"
 
 
@@ -43,7 +42,7 @@ rule describe:
         points="results/points/{session}.parquet",
         fruits="results/fruits/{instances}/{session}.parquet",
         model=rules.train_matcher.output.model,
-        code=code("commands/describe.py", "torch_setup.py", "reid", "sparse", "io/points.py", "io/fruits.py"),
+        code=code_of("commands/describe.py"),
     output:
         descriptors="results/descriptors/{instances}/{session}.parquet",
     log:
@@ -67,7 +66,7 @@ rule match_attention:
         previous=previous_gt_descriptors,
         current="results/descriptors/{instances}/{session}.parquet",
         model=rules.train_matcher.output.model,
-        code=code("commands/reid.py", "torch_setup.py", "reid", "assign.py", "io/matches.py"),
+        code=code_of("commands/reid.py"),
     output:
         matches="results/matches/attention/{instances}/{session}.parquet",
     log:

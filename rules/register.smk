@@ -6,15 +6,12 @@
 # registers only that session) or the one before it (`previous`; a change to one session
 # then re-registers every later `icp` session, since each depends on its predecessor).
 
-ALL_TARGETS.extend(expand("results/registration/{session}.json", session=SESSIONS.index))
-
-
 rule register:
     """Align results/ingested/{session}.parquet onto the reference -> results/points/{session}.parquet."""
     input:
         unpack(registration_inputs),
         points="results/ingested/{session}.parquet",
-        code=code("geometry/register.py", "geometry/registration_settings.py", "commands/register.py", "io/points.py", "io/fruits.py", "io/atomic.py"),
+        code=code_of("commands/register.py"),
     output:
         points="results/points/{session}.parquet",
         report="results/registration/{session}.json",

@@ -7,15 +7,11 @@
 # are built here), a segmenter results/fruits/{segmenter}/{session}.parquet and
 # results/instances/{segmenter}/{session}.parquet.
 
-if evaluated_sessions():
-    ALL_TARGETS.append("results/reid_metrics.csv")
-
-
 rule gt_fruits:
     """Ground-truth fruit table (centre, radius, colour) of a labelled session."""
     input:
         points="results/points/{session}.parquet",
-        code=code("commands/fruits.py", "io/fruits.py", "io/points.py", "io/atomic.py"),
+        code=code_of("commands/fruits.py"),
     output:
         fruits="results/fruits/ground_truth/{session}.parquet",
     log:
@@ -33,8 +29,7 @@ rule tune_nn:
     input:
         previous=_training_fruits(0),
         current=_training_fruits(1),
-        code=code("commands/match.py", "baselines/tune.py", "baselines/nearest.py", "assign.py",
-                  "metrics/reid.py", "metrics/association.py", "io/matches.py", "io/fruits.py"),
+        code=code_of("commands/match.py"),
     output:
         threshold="results/models/nn_threshold.json",
     log:
@@ -44,9 +39,7 @@ rule tune_nn:
     params:
         # Not an output: Snakemake would delete it before a re-run, and reusing it is the point.
         storage="results/optuna/nn_threshold.sqlite",
-        trials=NN_SETTINGS.get("trials", 60),
-        low=NN_SETTINGS.get("low", 0.002),
-        high=NN_SETTINGS.get("high", 0.2),
+        settings=step_settings("baselines.nn"),
         seed=config["seed"],
     threads: 1
     resources:
@@ -54,7 +47,7 @@ rule tune_nn:
         runtime=10,
     shell:
         "fruitpipe match tune-nn --previous {input.previous:q} --current {input.current:q}"
-        " --storage {params.storage:q} --trials {params.trials} --low {params.low} --high {params.high}"
+        " --storage {params.storage:q} --settings {params.settings:q}"
         " --seed {params.seed} --out {output.threshold:q} 2> {log:q}"
 
 
@@ -64,7 +57,7 @@ rule match_nn:
         previous=_previous_gt_fruits,
         current="results/fruits/{instances}/{session}.parquet",
         threshold=rules.tune_nn.output.threshold,
-        code=code("commands/match.py", "baselines/nearest.py", "assign.py", "io/matches.py", "io/fruits.py"),
+        code=code_of("commands/match.py"),
     output:
         matches="results/matches/nn/{instances}/{session}.parquet",
     log:
@@ -83,27 +76,20 @@ rule match_riccardi:
     input:
         previous=_previous_gt_fruits,
         current="results/fruits/{instances}/{session}.parquet",
-        code=code("commands/match.py", "baselines/riccardi.py", "assign.py", "io/matches.py", "io/fruits.py"),
+        code=code_of("commands/match.py"),
     output:
         matches="results/matches/riccardi/{instances}/{session}.parquet",
     log:
         "results/logs/match_riccardi/{instances}/{session}.log",
     params:
-        radius=RICCARDI_SETTINGS.get("radius", 0.25),
-        n_azimuth=RICCARDI_SETTINGS.get("n_azimuth", 8),
-        n_elevation=RICCARDI_SETTINGS.get("n_elevation", 4),
-        n_shells=RICCARDI_SETTINGS.get("n_shells", 2),
-        gate=RICCARDI_SETTINGS.get("gate", 0.10),
-        tie_weight=RICCARDI_SETTINGS.get("tie_weight", 0.001),
+        settings=step_settings("baselines.riccardi"),
     threads: 1
     resources:
         mem_mb=1000,
         runtime=5,
     shell:
         "fruitpipe match --method riccardi --previous {input.previous:q} --current {input.current:q}"
-        " --radius {params.radius} --n-azimuth {params.n_azimuth} --n-elevation {params.n_elevation}"
-        " --n-shells {params.n_shells} --gate {params.gate} --tie-weight {params.tie_weight}"
-        " --out {output.matches:q} 2> {log:q}"
+        " --settings {params.settings:q} --out {output.matches:q} 2> {log:q}"
 
 
 rule evaluate_reid:
@@ -113,8 +99,7 @@ rule evaluate_reid:
         previous=_previous_gt_fruits,
         current=lambda wildcards: _gt_fruits(wildcards.session),
         matches="results/matches/{method}/{instances}/{session}.parquet",
-        code=code("commands/evaluate_reid.py", "metrics/reid.py", "metrics/association.py", "assign.py",
-                  "io/matches.py", "io/fruits.py", "io/points.py"),
+        code=code_of("commands/evaluate_reid.py"),
     output:
         metrics="results/metrics/reid/{method}/{instances}/{session}/{level}.csv",
     log:
@@ -138,7 +123,7 @@ rule aggregate_reid:
     """All pairs, methods, instance sources and levels in one table, with pooled and averaged rows."""
     input:
         metrics=lambda wildcards: reid_metric_files(),
-        code=code("commands/aggregate.py", "metrics/reid.py", "io/csv_tables.py"),
+        code=code_of("commands/aggregate.py"),
     output:
         table="results/reid_metrics.csv",
     log:

@@ -2,9 +2,6 @@
 # marked report(...) with a caption in workflow/report/. Build them first (they are part of
 # `all`, or `snakemake --cores 2 report_figures`), then render the report.
 
-ALL_TARGETS.extend(report_targets())
-
-
 rule report_figures:
     """Every figure and table the report shows (a target to build before `--report`)."""
     input:
@@ -15,7 +12,7 @@ rule report_table:
     """A metrics CSV as an HTML page (the report shows HTML, and offers CSV only as a download)."""
     input:
         table=lambda wildcards: REPORT_TABLES[wildcards.table][0],
-        code=code(*REPORT_CODE, "plots/tables.py"),
+        code=code_of("commands/plot.py"),
     output:
         page=report("results/report/tables/{table}.html", caption="../workflow/report/table.rst",
                     category="Tables", labels={"table": "{table}"}),
@@ -39,20 +36,20 @@ rule report_reid_radar:
     """Radar of F1p, F1n and mF1 per level and method (pooled pairs)."""
     input:
         metrics="results/reid_metrics.csv",
-        code=code(*REPORT_CODE, "plots/reid_series.py", "plots/radar.py"),
+        code=code_of("commands/plot.py"),
     output:
         png=report("results/report/reid_radar.png", caption="../workflow/report/reid_radar.rst",
                    category="Re-identification", labels={"figure": "radar"}),
     log:
         "results/logs/report_reid_radar/reid_radar.log",
     params:
-        protocol=REPORT.get("protocol", "reference"),
+        settings=step_settings("report.protocol"),
     threads: 1
     resources:
         mem_mb=1000,
         runtime=5,
     shell:
-        "fruitpipe plot reid-radar --metrics {input.metrics:q} --protocol {params.protocol}"
+        "fruitpipe plot reid-radar --metrics {input.metrics:q} --settings {params.settings:q}"
         " --out {output.png:q} 2> {log:q}"
 
 
@@ -60,20 +57,20 @@ rule report_reid_levels:
     """mF1 against the IoU level per method and instances source, one panel per protocol."""
     input:
         metrics="results/reid_metrics.csv",
-        code=code(*REPORT_CODE, "plots/reid_series.py", "plots/levels.py"),
+        code=code_of("commands/plot.py"),
     output:
         png=report("results/report/reid_levels.png", caption="../workflow/report/reid_levels.rst",
                    category="Re-identification", labels={"figure": "mF1 by level"}),
     log:
         "results/logs/report_reid_levels/reid_levels.log",
     params:
-        protocols=" ".join(REPORT.get("protocols", ["reference", "strict"])),
+        settings=step_settings("report.protocols"),
     threads: 1
     resources:
         mem_mb=1000,
         runtime=5,
     shell:
-        "fruitpipe plot reid-levels --metrics {input.metrics:q} --protocols {params.protocols}"
+        "fruitpipe plot reid-levels --metrics {input.metrics:q} --settings {params.settings:q}"
         " --out {output.png:q} 2> {log:q}"
 
 
@@ -81,7 +78,7 @@ rule report_segmentation:
     """Panoptic quality per labelled session and segmenter."""
     input:
         metrics="results/segmentation_metrics.csv",
-        code=code(*REPORT_CODE, "plots/segmentation.py"),
+        code=code_of("commands/plot.py"),
     output:
         png=report("results/report/segmentation_pq.png", caption="../workflow/report/segmentation_pq.rst",
                    category="Segmentation", labels={"figure": "PQ per session"}),
@@ -103,21 +100,21 @@ rule report_growth:
     """Radius and ripeness over the season of a seeded sample of tracks."""
     input:
         fruits="results/growth/fruits.csv",
-        code=code(*REPORT_CODE, "plots/growth.py"),
+        code=code_of("commands/plot.py"),
     output:
         png=report("results/report/growth_tracks.png", caption="../workflow/report/growth_tracks.rst",
                    category="Growth", labels={"figure": "growth curves"}),
     log:
         "results/logs/report_growth/growth_tracks.log",
     params:
-        tracks=REPORT.get("growth_tracks", 12),
+        settings=step_settings("report.growth_tracks"),
         seed=config["seed"],
     threads: 1
     resources:
         mem_mb=1000,
         runtime=5,
     shell:
-        "fruitpipe plot growth --fruits {input.fruits:q} --tracks {params.tracks} --seed {params.seed}"
+        "fruitpipe plot growth --fruits {input.fruits:q} --settings {params.settings:q} --seed {params.seed}"
         " --out {output.png:q} 2> {log:q}"
 
 
@@ -125,7 +122,7 @@ rule report_fruit_counts:
     """Fruit per session: seen before, new, disappeared, ripe."""
     input:
         weekly="results/growth/weekly.csv",
-        code=code(*REPORT_CODE, "plots/weekly.py"),
+        code=code_of("commands/plot.py"),
     output:
         png=report("results/report/fruit_counts.png", caption="../workflow/report/fruit_counts.rst",
                    category="Growth", labels={"figure": "fruit per session"}),
@@ -143,8 +140,7 @@ rule report_matches:
     """Top-down picture of a row section with one pair's match decisions, judged against ground truth."""
     input:
         unpack(report_match_inputs),
-        code=code(*REPORT_CODE, "plots/matches.py", "metrics/reid.py", "metrics/association.py",
-                  "io/fruits.py", "io/matches.py", "io/points.py"),
+        code=code_of("commands/plot.py"),
     output:
         png=report("results/report/matches/{method}/{instances}/{session}.png",
                    caption="../workflow/report/matches.rst", category="Matches between sessions",
@@ -153,8 +149,6 @@ rule report_matches:
         "results/logs/report_matches/{method}/{instances}/{session}.log",
     params:
         options=report_match_args,
-        section_length=REPORT.get("section_length", 1.0),
-        max_points=REPORT.get("max_points", 150000),
     threads: 1
     resources:
         mem_mb=lambda wildcards, input: max(2000, int(4 * input.size_mb)),
@@ -163,5 +157,4 @@ rule report_matches:
         "fruitpipe plot matches --previous-fruits {input.previous:q} --current-fruits {input.current:q}"
         " --matches {input.matches:q} --points {input.points:q} --method {wildcards.method}"
         " --instances {wildcards.instances} --session {wildcards.session} {params.options}"
-        " --section-length {params.section_length} --max-points {params.max_points}"
         " --out {output.png:q} 2> {log:q}"

@@ -3,18 +3,12 @@
 # week adds only its own infer/baseline/evaluate jobs; every session is segmented; every
 # labelled session is scored, and the scores are gathered in results/segmentation_metrics.csv.
 
-ALL_TARGETS.extend(expand("results/fruits/{segmenter}/{session}.parquet", segmenter=SEGMENTERS,
-                          session=SESSIONS.index))
-if SEGMENT_SCORED:
-    ALL_TARGETS.append("results/segmentation_metrics.csv")
-
-
 rule segment_train:
     """Train the sparse U-Net on the train rows; pick weights and bandwidth on the val rows."""
     input:
         train=expand("results/points/{session}.parquet", session=SEGMENT_TRAIN),
         val=expand("results/points/{session}.parquet", session=SEGMENT_VAL),
-        code=SEGMENT_CODE,
+        code=code_of("commands/segment.py"),
     output:
         model="results/models/segmenter.pt",
         bandwidth="results/metrics/segmentation/bandwidth.csv",
@@ -23,9 +17,8 @@ rule segment_train:
     benchmark:
         "results/benchmarks/segment_train/segmenter.tsv"
     params:
-        settings=segment_preset(),
+        settings=step_settings("segment.preset", SEGMENT_PRESET, "segment.evaluate"),
         seed=config["seed"],
-        min_points=SEGMENT.get("evaluate", {}).get("min_points", 20),
     threads: 2
     resources:
         mem_mb=6000,
@@ -34,7 +27,7 @@ rule segment_train:
     shell:
         "fruitpipe segment train --train {input.train:q} --val {input.val:q}"
         " --settings {params.settings:q} --seed {params.seed} --threads {threads}"
-        " --min-points {params.min_points} --out {output.model:q}"
+        " --out {output.model:q}"
         " --bandwidth-table {output.bandwidth:q} 2> {log:q}"
 
 
@@ -43,7 +36,7 @@ rule segment_infer:
     input:
         model=rules.segment_train.output.model,
         points="results/points/{session}.parquet",
-        code=SEGMENT_CODE,
+        code=code_of("commands/segment.py"),
     output:
         instances="results/instances/minkpanoptic/{session}.parquet",
         fruits="results/fruits/minkpanoptic/{session}.parquet",
@@ -52,7 +45,8 @@ rule segment_infer:
     benchmark:
         "results/benchmarks/segment_infer/{session}.tsv"
     params:
-        settings=segment_infer_settings(),
+        # Tiles and stitching may change without retraining.
+        settings=step_settings("segment.preset", f"{SEGMENT_PRESET}.infer"),
     threads: 2
     resources:
         mem_mb=4000,
@@ -67,7 +61,7 @@ rule segment_baseline_tune:
     """Tune the classical segmenter's rules and DBSCAN on the val rows (Optuna)."""
     input:
         val=expand("results/points/{session}.parquet", session=SEGMENT_VAL or SEGMENT_TRAIN),
-        code=SEGMENT_CODE,
+        code=code_of("commands/segment.py"),
     output:
         params="results/models/classical.json",
         trials="results/metrics/segmentation/classical_trials.csv",
@@ -76,16 +70,15 @@ rule segment_baseline_tune:
     benchmark:
         "results/benchmarks/segment_baseline_tune/classical.tsv"
     params:
-        settings=json.dumps(SEGMENT.get("classical", {}), sort_keys=True),
+        settings=step_settings("segment.classical", "segment.evaluate"),
         seed=config["seed"],
-        min_points=SEGMENT.get("evaluate", {}).get("min_points", 20),
     threads: 1
     resources:
         mem_mb=4000,
         runtime=30,
     shell:
         "fruitpipe segment baseline-tune --val {input.val:q} --settings {params.settings:q}"
-        " --seed {params.seed} --min-points {params.min_points} --out {output.params:q}"
+        " --seed {params.seed} --out {output.params:q}"
         " --trials {output.trials:q} 2> {log:q}"
 
 
@@ -94,7 +87,7 @@ rule segment_baseline:
     input:
         params=rules.segment_baseline_tune.output.params,
         points="results/points/{session}.parquet",
-        code=SEGMENT_CODE,
+        code=code_of("commands/segment.py"),
     output:
         instances="results/instances/classical/{session}.parquet",
         fruits="results/fruits/classical/{session}.parquet",
@@ -116,13 +109,13 @@ rule segment_evaluate:
         points="results/points/{session}.parquet",
         minkpanoptic="results/instances/minkpanoptic/{session}.parquet",
         classical="results/instances/classical/{session}.parquet",
-        code=code("commands/segment.py", "metrics/panoptic.py", "io/instances.py"),
+        code=code_of("commands/segment.py"),
     output:
         metrics="results/metrics/segmentation/{session}.csv",
     log:
         "results/logs/segment_evaluate/{session}.log",
     params:
-        min_points=SEGMENT.get("evaluate", {}).get("min_points", 20),
+        settings=step_settings("segment.evaluate"),
     threads: 1
     resources:
         mem_mb=2000,
@@ -130,14 +123,14 @@ rule segment_evaluate:
     shell:
         "fruitpipe segment evaluate --points {input.points:q} --session {wildcards.session}"
         " --predictions minkpanoptic={input.minkpanoptic:q} classical={input.classical:q}"
-        " --min-points {params.min_points} --out {output.metrics:q} 2> {log:q}"
+        " --settings {params.settings:q} --out {output.metrics:q} 2> {log:q}"
 
 
 rule segment_metrics:
     """All labelled sessions' segmentation scores in one table."""
     input:
         metrics=expand("results/metrics/segmentation/{session}.csv", session=SEGMENT_SCORED),
-        code=code("commands/segment.py", "io/csv_tables.py"),
+        code=code_of("commands/segment.py"),
     output:
         table="results/segmentation_metrics.csv",
     log:

@@ -8,7 +8,7 @@ if synth_outputs("scan"):
     rule synth:
         """Write the synthetic scans and sidecar labels the sessions sheet names."""
         input:
-            code=code("synth", "commands/synth.py"),
+            code=code_of("commands/synth.py"),
         output:
             scans=synth_outputs("scan"),
             labels=synth_outputs("labels"),
@@ -17,14 +17,13 @@ if synth_outputs("scan"):
         benchmark:
             "results/benchmarks/synth/season.tsv"
         params:
-            preset=config["synth"]["preset"],
             seed=config["seed"],
-            settings=synth_settings(),
+            settings=step_settings("synth.preset", "synth.overrides"),
             out_dir=lambda wildcards: SYNTH_DIR,
         threads: 1
         resources:
             mem_mb=4000,
             runtime=30,
         shell:
-            "fruitpipe synth --preset {params.preset:q} --seed {params.seed}"
-            " {params.settings} --out-dir {params.out_dir:q} 2> {log:q}"
+            "fruitpipe synth --settings {params.settings:q} --seed {params.seed}"
+            " --out-dir {params.out_dir:q} 2> {log:q}"

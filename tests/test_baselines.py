@@ -1,5 +1,7 @@
 """Baselines on hand-made scenes: nearest neighbour (+ Optuna epsilon) and the Riccardi histogram."""
 
+import json
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -7,7 +9,8 @@ import pytest
 from fruitpipe.assign import NO_MATCH
 from fruitpipe.baselines.nearest import match_nearest, nearest_neighbour_assign
 from fruitpipe.baselines.riccardi import RiccardiParams, match_riccardi, riccardi_assign, sector_histograms
-from fruitpipe.baselines.tune import pooled_mf1, tune_threshold
+from fruitpipe.baselines.tune import pooled_mf1, read_threshold, tune_threshold
+from fruitpipe.errors import FruitpipeError
 
 
 def fruit_table(ids, centres):
@@ -145,3 +148,22 @@ def test_riccardi_gate_leaves_far_fruit_unmatched():
 def test_riccardi_rejects_bad_parameters(bad):
     with pytest.raises(ValueError):
         RiccardiParams(**bad)
+
+
+def test_read_threshold_reads_the_tuned_epsilon(tmp_path):
+    path = tmp_path / "nn_threshold.json"
+    path.write_text(json.dumps({"threshold": 0.031, "mF1": 0.9}))
+    assert read_threshold(path) == 0.031
+
+
+@pytest.mark.parametrize(
+    "text, problem",
+    [(None, "no such file"), ("{}", "not a threshold file"), ('{"threshold": 0}', "threshold must be > 0")],
+)
+def test_read_threshold_names_the_file_and_the_problem(tmp_path, text, problem):
+    path = tmp_path / "nn_threshold.json"
+    if text is not None:
+        path.write_text(text)
+    with pytest.raises(FruitpipeError, match=problem) as raised:
+        read_threshold(path)
+    assert str(path) in str(raised.value)

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 
+from fruitpipe.errors import FruitpipeError
 from fruitpipe.io.points import PointTable
 from fruitpipe.segment.data import (
     Augmentation,
@@ -17,7 +18,7 @@ from fruitpipe.segment.infer import segment_row
 from fruitpipe.segment.loss import LossWeights, lovasz_softmax, segmentation_loss
 from fruitpipe.segment.model import ModelConfig, PanopticNet
 from fruitpipe.segment.settings import SegmentConfig, segment_config
-from fruitpipe.segment.train import load_segmenter, train_segmenter
+from fruitpipe.segment.train import load_checkpoint, load_segmenter, train_segmenter
 
 
 def toy_row(seed=0, length=0.6, n_fruit=8):
@@ -152,3 +153,12 @@ def test_training_reduces_the_loss_and_checkpoint_round_trips():
     pred = segment_row(net, table.xyz, table.rgb, cfg.infer, bandwidth)
     assert pred.instance.shape == (len(table),) and pred.instance.dtype == np.uint32
     assert pred.confidence.dtype == np.float32 and np.all((pred.confidence >= 0) & (pred.confidence <= 1))
+
+
+def test_load_checkpoint_names_a_missing_or_foreign_file(tmp_path):
+    foreign = tmp_path / "weights.pt"
+    torch.save({"weights": torch.zeros(2)}, foreign)
+    with pytest.raises(FruitpipeError, match=r"weights\.pt.*not a segmenter checkpoint \(KeyError"):
+        load_checkpoint(str(foreign))
+    with pytest.raises(FruitpipeError, match="no such file"):
+        load_checkpoint(str(tmp_path / "missing.pt"))

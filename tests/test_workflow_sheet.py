@@ -144,7 +144,7 @@ print("HELPERS=" + json.dumps(dict(
     label_inputs={{
         s: [str(p) for p in labels_inputs(type("W", (), {{"session": s}}))] for s in SESSIONS.index
     }},
-    code=code("io/points.py"),
+    code=code_of("commands/fruits.py"),
 )))
 """
 
@@ -182,5 +182,8 @@ def test_helpers_order_and_pair_sessions(tmp_path):
         "x1": "",
     }
     assert got["label_inputs"]["a1"] == ["w1.labels.parquet"] and got["label_inputs"]["a2"] == []
-    core = ["cli.py", "errors.py", "log.py", "io/atomic.py", "io/parquet.py"]  # every step runs these
-    assert got["code"] == [str(REPO / "src/fruitpipe" / p) for p in core + ["io/points.py"]]
+    # the entry point, the step and what they import (packages' __init__ included), sorted
+    code = [str(Path(p).relative_to(REPO / "src/fruitpipe")) for p in got["code"]]
+    assert code == sorted(code) and "commands/plot.py" not in code
+    expected = ["__init__.py", "cli.py", "commands/__init__.py", "commands/fruits.py", "errors.py", "log.py"]
+    assert set(expected + ["io/__init__.py", "io/fruits.py", "io/points.py", "io/atomic.py"]) <= set(code)

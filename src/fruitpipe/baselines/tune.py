@@ -12,6 +12,7 @@ which sits inside the plateau rather than at its edge.
 from __future__ import annotations
 
 import hashlib
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from fruitpipe.baselines.nearest import match_nearest
+from fruitpipe.errors import input_error
 from fruitpipe.log import log
 from fruitpipe.metrics.reid import chosen_previous, pair_labels, reid_counts, reid_scores
 
@@ -100,3 +102,18 @@ def tune_threshold(
         len(done),
     )
     return TuneResult(threshold=threshold, mF1=float(best), n_trials=len(done), study_name=name)
+
+
+def read_threshold(path: Path) -> float:
+    """The epsilon of a threshold file that ``fruitpipe match tune-nn`` wrote (JSON, key ``threshold``)."""
+    if not path.exists():
+        raise input_error(path, "no such file")
+    try:
+        value = float(json.loads(path.read_text())["threshold"])
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        raise input_error(
+            path, f"not a threshold file (expected JSON with a numeric 'threshold': {exc})"
+        ) from exc
+    if not value > 0:
+        raise input_error(path, f"threshold must be > 0, got {value}")
+    return value

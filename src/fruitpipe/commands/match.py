@@ -3,12 +3,15 @@
 ``fruitpipe match --method nn|riccardi --previous PREV --current CUR --out MATCHES``
 writes the matches table; ``fruitpipe match tune-nn`` tunes the nearest-neighbour
 threshold with Optuna on the training pair(s) and writes it as JSON for ``--threshold-file``.
+Knobs come as ``--settings`` (config layout: ``baselines.riccardi``, ``baselines.nn``).
 """
 
 from __future__ import annotations
 
 import argparse
 from typing import TYPE_CHECKING
+
+from fruitpipe.settings import add_settings_argument
 
 if TYPE_CHECKING:
     from fruitpipe.baselines.riccardi import RiccardiParams
@@ -26,13 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     nn = parser.add_argument_group("nearest neighbour (one of)")
     nn.add_argument("--threshold-file", help="JSON written by 'fruitpipe match tune-nn'")
     nn.add_argument("--threshold", type=float, help="epsilon in metres")
-    ric = parser.add_argument_group("riccardi (defaults: see README, section reid)")
-    ric.add_argument("--radius", type=float, help="descriptor neighbourhood radius, m (0.25)")
-    ric.add_argument("--n-azimuth", type=int, help="azimuth slices (8)")
-    ric.add_argument("--n-elevation", type=int, help="elevation bands of equal solid angle (4)")
-    ric.add_argument("--n-shells", type=int, help="radial shells (2)")
-    ric.add_argument("--gate", type=float, help="largest centre distance of a match, m (0.10)")
-    ric.add_argument("--tie-weight", type=float, help="cost per gate of centre distance (0.001)")
+    add_settings_argument(parser.add_argument_group("riccardi"), "baselines.riccardi")
     sub = parser.add_subparsers(dest="action", metavar="ACTION")
     tune = sub.add_parser(
         "tune-nn", help="tune the nearest-neighbour threshold with Optuna on training pairs"
@@ -44,9 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     tune.add_argument(
         "--storage", required=True, help="SQLite file holding the Optuna study (reused by re-runs)"
     )
-    tune.add_argument("--trials", type=int, default=60, help="trials in the study (default 60)")
-    tune.add_argument("--low", type=float, default=0.002, help="smallest epsilon searched, m (default 0.002)")
-    tune.add_argument("--high", type=float, default=0.2, help="largest epsilon searched, m (default 0.2)")
+    add_settings_argument(tune, "baselines.nn")
     tune.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
     tune.add_argument("--out", required=True, help="JSON file with the chosen threshold")
 
@@ -103,10 +98,10 @@ def _match(args: argparse.Namespace) -> int:
 
 
 def _threshold(args: argparse.Namespace) -> float:
-    import json
     from pathlib import Path
 
-    from fruitpipe.errors import FruitpipeError, input_error
+    from fruitpipe.baselines.tune import read_threshold
+    from fruitpipe.errors import FruitpipeError
 
     if (args.threshold is None) == (args.threshold_file is None):
         raise FruitpipeError("method nn needs exactly one of --threshold-file and --threshold")
@@ -115,33 +110,15 @@ def _threshold(args: argparse.Namespace) -> float:
         if not value > 0:
             raise FruitpipeError(f"--threshold must be > 0, got {value}")
         return float(value)
-    path = Path(args.threshold_file)
-    if not path.exists():
-        raise input_error(path, "no such file")
-    try:
-        value = float(json.loads(path.read_text())["threshold"])
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
-        raise input_error(
-            path, f"not a threshold file (expected JSON with a numeric 'threshold': {exc})"
-        ) from exc
-    if not value > 0:
-        raise input_error(path, f"threshold must be > 0, got {value}")
-    return value
+    return read_threshold(Path(args.threshold_file))
 
 
 def _riccardi_params(args: argparse.Namespace) -> RiccardiParams:
     from fruitpipe.baselines.riccardi import RiccardiParams
-    from fruitpipe.errors import FruitpipeError
+    from fruitpipe.settings import build, read_settings
 
-    given = {
-        name: getattr(args, name)
-        for name in ("radius", "n_azimuth", "n_elevation", "n_shells", "gate", "tie_weight")
-        if getattr(args, name) is not None
-    }
-    try:
-        return RiccardiParams(**given)
-    except ValueError as exc:
-        raise FruitpipeError(str(exc)) from exc
+    section = read_settings(args.settings, "match riccardi")["baselines"]["riccardi"]
+    return build(RiccardiParams, section, "baselines.riccardi")
 
 
 def _tune(args: argparse.Namespace) -> int:
@@ -153,19 +130,24 @@ def _tune(args: argparse.Namespace) -> int:
     from fruitpipe.io.atomic import atomic_path
     from fruitpipe.io.fruits import read_fruits
     from fruitpipe.log import timed
+    from fruitpipe.settings import read_settings
 
+    nn = read_settings(args.settings, "match tune-nn")["baselines"]["nn"]
     if len(args.previous) != len(args.current):
         raise FruitpipeError(
             f"--previous lists {len(args.previous)} tables but --current lists "
             f"{len(args.current)}; give one of each per training pair"
         )
-    if args.trials < 1:
-        raise FruitpipeError(f"--trials must be >= 1, got {args.trials}")
     pairs = [(read_fruits(p), read_fruits(c)) for p, c in zip(args.previous, args.current)]
     with timed(f"tuning the nearest-neighbour threshold on {len(pairs)} training pair(s)"):
         try:
             result = tune_threshold(
-                pairs, Path(args.storage), low=args.low, high=args.high, n_trials=args.trials, seed=args.seed
+                pairs,
+                Path(args.storage),
+                low=nn["low"],
+                high=nn["high"],
+                n_trials=nn["trials"],
+                seed=args.seed,
             )
         except ValueError as exc:
             raise FruitpipeError(str(exc)) from exc

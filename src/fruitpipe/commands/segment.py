@@ -4,13 +4,17 @@
 sessions; ``infer`` segments a whole row; ``baseline-tune``/``baseline`` do the same for
 the classical segmenter; ``evaluate`` scores a session's predictions (panoptic quality on
 the stitched row) and ``report`` gathers the per-session scores into one table. Knobs come
-as ``--settings JSON`` (the config block Snakemake passes as a param).
+as ``--settings`` (config layout, section ``segment``; see fruitpipe.settings): ``train`` reads
+the selected preset and ``segment.evaluate``, ``infer`` the selected preset's tiles and
+stitching, ``baseline-tune`` ``segment.classical`` and ``segment.evaluate``, ``evaluate`` the latter.
 """
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+
+from fruitpipe.settings import add_settings_argument
 
 NAME = "segment"
 HELP = "fruit instance segmentation: train, infer, classical baseline, evaluate"
@@ -22,10 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p = sub.add_parser("train", help="train the network (train sessions) and select it (val sessions)")
     p.add_argument("--train", nargs="+", required=True, help="point tables of the train sessions")
     p.add_argument("--val", nargs="*", default=[], help="point tables of the val sessions")
-    p.add_argument("--settings", default="{}", help="JSON: the preset (model, train, infer blocks)")
+    add_settings_argument(p, "segment.preset, segment.presets, segment.evaluate")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--min-points", type=int, default=20, help="evaluator: smallest segment judged")
     p.add_argument("--out", required=True, help="checkpoint to write (results/models/segmenter.pt)")
     p.add_argument("--bandwidth-table", required=True, help="CSV of the bandwidth grid on val")
     p.set_defaults(action_run=_train)
@@ -33,16 +36,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p = sub.add_parser("infer", help="segment a whole row with the trained network")
     p.add_argument("--model", required=True)
     p.add_argument("--points", required=True)
-    p.add_argument("--settings", default="{}", help="JSON: infer block overrides (tiles, margin)")
+    add_settings_argument(p, "segment.preset, segment.presets (the preset's infer block)")
     p.add_argument("--threads", type=int, default=1)
     _add_outputs(p)
     p.set_defaults(action_run=_infer)
 
     p = sub.add_parser("baseline-tune", help="tune the classical segmenter on val sessions (Optuna)")
     p.add_argument("--val", nargs="+", required=True)
-    p.add_argument("--settings", default="{}", help="JSON: the classical block")
+    add_settings_argument(p, "segment.classical, segment.evaluate")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--min-points", type=int, default=20)
     p.add_argument("--out", required=True, help="tuned parameters (JSON)")
     p.add_argument("--trials", help="CSV of every Optuna trial")
     p.set_defaults(action_run=_baseline_tune)
@@ -57,7 +59,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--points", required=True, help="point table with ground-truth instance")
     p.add_argument("--predictions", nargs="+", required=True, metavar="METHOD=PATH")
     p.add_argument("--session", required=True)
-    p.add_argument("--min-points", type=int, default=20)
+    add_settings_argument(p, "segment.evaluate")
     p.add_argument("--out", required=True)
     p.set_defaults(action_run=_evaluate)
 
@@ -105,17 +107,20 @@ def _train(args: argparse.Namespace) -> None:
 
     from fruitpipe.io.atomic import atomic_path
     from fruitpipe.log import log, timed
-    from fruitpipe.segment.settings import parse_settings, segment_config
+    from fruitpipe.segment.settings import segment_config, select_preset
     from fruitpipe.segment.train import train_segmenter
+    from fruitpipe.settings import read_settings
     from fruitpipe.torch_setup import configure_torch
 
-    cfg = segment_config(parse_settings(args.settings, "segment train"), "segment preset")
+    section = read_settings(args.settings, "segment train")["segment"]
+    name, preset = select_preset(section)
+    cfg = segment_config(preset, f"segment.presets.{name}")
     cfg.train.seed = args.seed
     configure_torch(args.threads)
     train = [_labelled(p) for p in args.train]
     val = [_labelled(p) for p in args.val]
     with timed(f"training on {len(train)} session(s), validating on {len(val)}"):
-        result = train_segmenter(train, val, cfg, args.min_points)
+        result = train_segmenter(train, val, cfg, section["evaluate"]["min_points"])
     log.info(
         "kept epoch %d (val fruit PQ %.2f), bandwidth %.4g m, %.1f s",
         result.epoch,
@@ -138,49 +143,23 @@ def _train(args: argparse.Namespace) -> None:
         )
 
 
-def load_checkpoint(path: str):
-    """``(net, config, bandwidth)`` from a checkpoint file; a foreign file is a user error."""
-    import pickle
-
-    import torch
-
-    from fruitpipe.errors import FruitpipeError, input_error
-    from fruitpipe.segment.train import load_segmenter
-
-    try:
-        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
-        return load_segmenter(checkpoint)
-    except FileNotFoundError as exc:
-        raise input_error(path, "no such file") from exc
-    except FruitpipeError:
-        raise
-    except (KeyError, TypeError, RuntimeError, pickle.UnpicklingError, EOFError, AttributeError) as exc:
-        first_line = (str(exc).strip().splitlines() or [""])[0][:120]
-        raise input_error(path, f"not a segmenter checkpoint ({type(exc).__name__}: {first_line})") from exc
-
-
 def _infer(args: argparse.Namespace) -> None:
     import dataclasses
 
-    from fruitpipe.errors import FruitpipeError
     from fruitpipe.io.points import read_points
     from fruitpipe.log import log, timed
     from fruitpipe.segment.infer import segment_row
-    from fruitpipe.segment.settings import InferConfig, build_settings, parse_settings
+    from fruitpipe.segment.settings import select_preset
+    from fruitpipe.segment.train import load_checkpoint
+    from fruitpipe.settings import read_settings
     from fruitpipe.torch_setup import configure_torch
 
     configure_torch(args.threads)
     net, cfg, bandwidth = load_checkpoint(args.model)
-    overrides = dict(parse_settings(args.settings, "segment infer"))
-    fixed = sorted(set(overrides) - set(INFER_OVERRIDES))
-    if fixed:
-        raise FruitpipeError(
-            f"segment infer: --settings may set only {', '.join(INFER_OVERRIDES)}; "
-            f"{', '.join(fixed)} come(s) from the checkpoint"
-        )
-    infer = build_settings(
-        InferConfig, {**dataclasses.asdict(cfg.infer), **overrides}, "segment infer settings"
-    )
+    _, preset = select_preset(read_settings(args.settings, "segment infer")["segment"])
+    # Tiles and stitching come from the settings (they may change without retraining); the
+    # mean-shift bandwidth is the one the checkpoint's validation chose.
+    infer = dataclasses.replace(cfg.infer, **{key: preset["infer"][key] for key in INFER_OVERRIDES})
     points = read_points(args.points)
     with timed(f"segmenting {len(points)} points"):
         pred = segment_row(net, points.xyz, points.rgb, infer, bandwidth)
@@ -200,15 +179,17 @@ def _baseline_tune(args: argparse.Namespace) -> None:
     from fruitpipe.io.atomic import atomic_path
     from fruitpipe.log import log, timed
     from fruitpipe.segment.classical import tune, voxel_features
-    from fruitpipe.segment.settings import classical_config, parse_settings
+    from fruitpipe.segment.settings import classical_config
+    from fruitpipe.settings import read_settings
 
-    cfg = classical_config(parse_settings(args.settings, "segment baseline-tune"))
+    section = read_settings(args.settings, "segment baseline-tune")["segment"]
+    cfg = classical_config(section["classical"])
     sessions = []
     for path in args.val:
         t = _labelled(path)
         sessions.append((voxel_features(t.xyz, t.rgb, cfg.voxel_size, cfg.neighbours), t.instance))
     with timed(f"Optuna, {cfg.n_trials} trials"):
-        best, trials = tune(sessions, cfg.n_trials, args.seed, args.min_points)
+        best, trials = tune(sessions, cfg.n_trials, args.seed, section["evaluate"]["min_points"])
     score = max(t["fruit_PQ"] for t in trials)
     log.info("classical baseline: val fruit PQ %.2f with %s", score, best)
     with atomic_path(args.out) as tmp:
@@ -258,7 +239,9 @@ def _evaluate(args: argparse.Namespace) -> None:
     from fruitpipe.io.instances import read_instances
     from fruitpipe.log import log
     from fruitpipe.metrics.panoptic import panoptic_scores, scores_rows
+    from fruitpipe.settings import read_settings
 
+    min_points = read_settings(args.settings, "segment evaluate")["segment"]["evaluate"]["min_points"]
     points = _labelled(args.points)
     rows = []
     for spec in args.predictions:
@@ -266,7 +249,7 @@ def _evaluate(args: argparse.Namespace) -> None:
         if not sep or not method or not path:
             raise FruitpipeError(f"--predictions: expected METHOD=PATH, got {spec!r}")
         instance, _ = read_instances(path, len(points))
-        scores = panoptic_scores(points.instance, instance, args.min_points)
+        scores = panoptic_scores(points.instance, instance, min_points)
         rows += scores_rows(scores, session=args.session, method=method)
         log.info(
             "%s %s: fruit PQ %.2f, background IoU %.2f",

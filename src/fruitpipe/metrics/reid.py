@@ -134,3 +134,63 @@ def evaluate_predicted(
     chosen = chosen_previous(pred_ids, matches)
     missed = np.setdiff1d(np.asarray(gt_ids, dtype=np.int64), truth)
     return score_rows(keys, previous_ids, truth, chosen, missed)
+
+
+def summary_table(rows: pd.DataFrame) -> pd.DataFrame:
+    """Per-pair rows + pooled ``all``-session rows + ``avg``-level rows, in a stable order.
+
+    Per method, instances source, level and protocol, the ``session = all`` row sums the
+    pairs' counts and scores the pooled counts; per method, instances source, session and
+    protocol, the ``avg`` row averages counts and scores over the IoU levels (as in the
+    paper's table; none for ground-truth instances, which have only level ``GT``).
+    """
+    pooled = []
+    for keys, group in rows.groupby(["method", "instances", "level", "protocol"], sort=False):
+        counts = {c: int(group[c].sum()) for c in COUNT_COLUMNS}
+        scores = {k: 100.0 * v for k, v in reid_scores(counts).items()}
+        pooled.append(
+            {
+                **dict(zip(["method", "instances", "level", "protocol"], keys)),
+                "session": "all",
+                "iou_mode": _one_mode(group["iou_mode"]),
+                **counts,
+                **scores,
+            }
+        )
+    with_pooled = pd.concat([rows, pd.DataFrame(pooled, columns=ROW_COLUMNS)], ignore_index=True)
+    levels = with_pooled[with_pooled["level"] != "GT"]
+    averaged = []
+    for keys, group in levels.groupby(["method", "instances", "session", "protocol"], sort=False):
+        values = {c: float(group[c].mean()) for c in COUNT_COLUMNS + SCORE_COLUMNS}
+        averaged.append(
+            {
+                **dict(zip(["method", "instances", "session", "protocol"], keys)),
+                "level": "avg",
+                "iou_mode": _one_mode(group["iou_mode"]),
+                **values,
+            }
+        )
+    parts = [with_pooled] + ([pd.DataFrame(averaged, columns=ROW_COLUMNS)] if averaged else [])
+    table = pd.concat(parts, ignore_index=True)
+    numeric = COUNT_COLUMNS + SCORE_COLUMNS
+    table[numeric] = table[numeric].astype(float)  # written with %.6g: whole counts print without decimals
+    sessions = list(dict.fromkeys(rows["session"])) + ["all"]
+    table["_level"] = table["level"].map(_level_rank)
+    table["_session"] = table["session"].map(sessions.index)
+    table = table.sort_values(["method", "instances", "protocol", "_level", "_session"], kind="stable")
+    return table[ROW_COLUMNS].reset_index(drop=True)
+
+
+def _one_mode(values: pd.Series) -> str:
+    """The IoU mode shared by the rows pooled into one, or ``mixed``."""
+    unique = list(dict.fromkeys(values))
+    return unique[0] if len(unique) == 1 else "mixed"
+
+
+def _level_rank(level: str) -> float:
+    """GT first, IoU levels ascending, avg last."""
+    if level == "GT":
+        return -1.0
+    if level == "avg":
+        return 2.0
+    return float(level)

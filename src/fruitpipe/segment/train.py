@@ -10,12 +10,14 @@ the bandwidth table (the paper's bandwidth ablation).
 from __future__ import annotations
 
 import copy
+import pickle
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 import torch
 
+from fruitpipe.errors import FruitpipeError, input_error
 from fruitpipe.io.points import PointTable
 from fruitpipe.log import log, progress
 from fruitpipe.metrics.panoptic import PanopticEvaluator
@@ -172,3 +174,17 @@ def load_segmenter(checkpoint: dict) -> tuple[PanopticNet, SegmentConfig, float]
     net.load_state_dict(checkpoint["state_dict"])
     net.eval()
     return net, cfg, float(checkpoint["bandwidth"])
+
+
+def load_checkpoint(path: str) -> tuple[PanopticNet, SegmentConfig, float]:
+    """:func:`load_segmenter` of a checkpoint file; a missing or foreign file is a user error."""
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+        return load_segmenter(checkpoint)
+    except FileNotFoundError as exc:
+        raise input_error(path, "no such file") from exc
+    except FruitpipeError:
+        raise
+    except (KeyError, TypeError, RuntimeError, pickle.UnpicklingError, EOFError, AttributeError) as exc:
+        first_line = (str(exc).strip().splitlines() or [""])[0][:120]
+        raise input_error(path, f"not a segmenter checkpoint ({type(exc).__name__}: {first_line})") from exc
