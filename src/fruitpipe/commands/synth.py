@@ -1,7 +1,10 @@
 """``fruitpipe synth``: write the synthetic strawberry-row season (the embedded demo).
 
-Parameters come from the preset (``demo`` or ``tiny``), then the config's ``synth.overrides``,
-then every ``--set key=value``; the seed from ``--seed``, else the config's top-level ``seed``.
+Parameters come from ``--settings`` (config layout: ``synth.preset`` and ``synth.overrides``;
+config/config.yaml itself will do), then ``--preset`` and every ``--set key=value``; the seed
+from ``--seed``, else the settings' top-level ``seed``. With ``--family-member`` (a seed or
+``demo``) and ``--family-role``, the parameters are that member of the family of seasons
+(fruitpipe.synth.family) at the preset's size, the overrides on top, and its seed is its name.
 """
 
 from __future__ import annotations
@@ -13,11 +16,29 @@ HELP = "write a synthetic strawberry-row season (scans with ground truth) and op
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", help="config.yaml: reads the 'synth' section and the top-level 'seed'")
     parser.add_argument(
-        "--preset", choices=["demo", "tiny"], help="parameter preset (default: config's, else demo)"
+        "--settings",
+        "--config",
+        default="{}",
+        metavar="JSON|FILE",
+        help="config sections synth and seed (JSON, or a JSON/YAML file such as config/config.yaml); "
+        "missing keys take the schema defaults",
     )
-    parser.add_argument("--seed", type=int, help="random seed (default: config's 'seed', else 0)")
+    parser.add_argument(
+        "--preset", choices=["demo", "tiny"], help="parameter preset (default: the settings' synth.preset)"
+    )
+    parser.add_argument("--seed", type=int, help="random seed (default: the settings' seed)")
+    parser.add_argument(
+        "--family-member",
+        metavar="SEED|demo",
+        help="a member of the family of seasons (its seed, or demo) at the preset's size; its seed is "
+        "its name (default: the settings' synth.family_member; none: the preset itself)",
+    )
+    parser.add_argument(
+        "--family-role",
+        choices=["train", "tune", "test"],
+        help="the role the member is drawn for: a member of another role is refused",
+    )
     parser.add_argument(
         "--set",
         dest="overrides",
@@ -26,48 +47,41 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="KEY=VALUE",
         help="override one parameter, e.g. --set row_length=1.0 (repeatable)",
     )
-    parser.add_argument("--out-dir", help="folder for the scans (default: config's synth.out_dir)")
+    parser.add_argument("--out-dir", help="folder for the scans (default: the settings' synth.out_dir)")
     parser.add_argument("--sheet", help="also write a sessions sheet (TSV) naming the written scans")
-
-
-def _load_config(path: str) -> dict:
-    import yaml
-
-    from fruitpipe.errors import input_error
-
-    try:
-        with open(path, encoding="utf-8") as handle:
-            config = yaml.safe_load(handle) or {}
-    except OSError as exc:
-        raise input_error(path, f"cannot read config ({exc.strerror})") from exc
-    except yaml.YAMLError as exc:
-        raise input_error(path, f"not valid YAML ({exc})") from exc
-    if not isinstance(config, dict):
-        raise input_error(path, "config must be a mapping")
-    section = config.get("synth") or {}
-    if not isinstance(section, dict) or not isinstance(section.get("overrides") or {}, dict):
-        raise input_error(path, "'synth' must be a mapping with an 'overrides' mapping")
-    return config
 
 
 def run(args: argparse.Namespace) -> int:
     from fruitpipe.errors import FruitpipeError
     from fruitpipe.log import log, timed
+    from fruitpipe.settings import read_settings
     from fruitpipe.synth import generate_season, make_params, write_season
+    from fruitpipe.synth.family import member_params
+    from fruitpipe.synth.params import with_overrides
 
-    config = _load_config(args.config) if args.config else {}
-    section = config.get("synth") or {}
-    overrides = dict(section.get("overrides") or {})
+    settings = read_settings(args.settings, "synth")
+    section = settings["synth"]
+    overrides = dict(section["overrides"])
     for item in args.overrides:
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise FruitpipeError(f"--set {item!r}: expected KEY=VALUE")
         overrides[key.strip()] = value
-    params = make_params(args.preset or section.get("preset", "demo"), overrides)
-    seed = args.seed if args.seed is not None else int(config.get("seed", 0))
-    out_dir = args.out_dir or section.get("out_dir")
-    if not out_dir:
-        raise FruitpipeError("no output folder: give --out-dir or a config with synth.out_dir")
+    member = args.family_member if args.family_member is not None else section.get("family_member")
+    role = args.family_role or section.get("family_role")
+    if member is None:
+        if role is not None:
+            raise FruitpipeError("--family-role needs --family-member")
+        params = make_params(args.preset or section["preset"], overrides)
+        seed = args.seed if args.seed is not None else settings["seed"]
+    else:
+        if role is None:
+            raise FruitpipeError("--family-member needs --family-role (train, tune or test)")
+        if args.seed is not None:
+            raise FruitpipeError("--seed does not apply to a family member: its seed is its name")
+        base, seed = member_params(str(member), role, args.preset or section["preset"])
+        params = with_overrides(base, overrides)
+    out_dir = args.out_dir or section["out_dir"]
     with timed(f"synthetic season (seed {seed}, {params.n_sessions} sessions)"):
         season = generate_season(params, seed)
         try:

@@ -36,6 +36,12 @@ class SynthParams:
     floor_half_width: float = 0.15  # floor band either side of the row that gets scanned
     leaves_per_plant: float = 7.0
     leaflet_length: tuple[float, float] = (0.045, 0.075)
+    leaflet_width_ratio: float = 0.7  # leaflet width / length
+    petiole_length: tuple[float, float] = (0.08, 0.20)
+    leaf_elevation_deg: tuple[float, float] = (30.0, 75.0)  # petiole angle above the horizontal
+    leaf_droop: tuple[float, float] = (2.0, 9.0)  # curvature of a leaflet along its midrib (1/m)
+    leaf_colour: tuple[float, float, float] = (0.14, 0.40, 0.10)  # albedo of a young leaf's upper side
+    old_leaf_fraction: float = 0.1  # share of leaves that are old (yellow or red-brown)
     runners_per_plant: float = 0.4
     flowers_per_truss: float = 0.5
     # --- fruit ------------------------------------------------------------------------
@@ -43,11 +49,16 @@ class SynthParams:
     trusses_per_plant: float = 3.0
     fruit_radius: tuple[float, float] = (0.005, 0.025)  # half the tip-to-calyx length
     fruit_elongation: tuple[float, float] = (1.05, 1.5)  # length / equatorial diameter
+    fruit_irregularity: float = 1.0  # scale of the cross-section's 2nd and 3rd harmonics
+    ripe_colour: tuple[float, float, float] = (0.80, 0.15, 0.12)  # skin albedo of a ripe fruit
+    overripe_colour: tuple[float, float, float] = (0.55, 0.05, 0.06)  # ... and of a fully ripe one
     pedicel_length: tuple[float, float] = (0.02, 0.07)
     cluster_pull: float = 0.5  # how far gravity draws a truss's fruit together (0-1) before contacts
     # --- week-to-week dynamics ---------------------------------------------------------
     growth_per_week: float = 0.35  # fraction of the remaining growth gained per week
+    growth_speed: tuple[float, ...] = (1.0,)  # weeks of growth per transition (the last repeats)
     ripening_per_week: tuple[float, float] = (0.15, 0.35)
+    ripening_speed: tuple[float, ...] = (1.0,)  # weeks of ripening per transition (the last repeats)
     harvest_rates: tuple[float, ...] = (0.19, 0.72, 0.25)  # fraction removed per transition
     new_fruit_rate: float = 0.10  # new fruit per week, as a fraction of the current count
     truss_sway: float = 0.005  # per-axis std of a truss's weekly displacement
@@ -58,6 +69,7 @@ class SynthParams:
     leaf_jitter_deg: float = 6.0
     leaf_turnover: float = 0.12  # fraction of leaves replaced per week
     # --- illumination -----------------------------------------------------------------
+    sun_elevation_deg: tuple[float, float] = (25.0, 75.0)
     light_gain: tuple[float, float] = (0.75, 1.15)
     light_tint: float = 0.08  # per-channel multiplicative white-balance change
     ambient: tuple[float, float] = (0.45, 0.7)
@@ -111,6 +123,20 @@ class SynthParams:
             problems.append("noise and position errors must be >= 0")
         if any(not 0 <= r <= 1 for r in self.harvest_rates) or not self.harvest_rates:
             problems.append("harvest_rates must be fractions in [0, 1]")
+        speeds = self.growth_speed + self.ripening_speed
+        if not self.growth_speed or not self.ripening_speed or min(speeds) < 0:
+            problems.append("growth_speed and ripening_speed must be non-empty and >= 0")
+        ranges = ("leaflet_length", "petiole_length", "leaf_elevation_deg", "leaf_droop", "sun_elevation_deg")
+        odd_ranges = [n for n in ranges if not getattr(self, n)[0] <= getattr(self, n)[1]]
+        if odd_ranges:
+            problems.append(f"{', '.join(odd_ranges)} must be (min, max) with min <= max")
+        colours = (self.leaf_colour, self.ripe_colour, self.overripe_colour)
+        if any(len(c) != 3 or not all(0 <= v <= 1 for v in c) for c in colours):
+            problems.append("leaf_colour, ripe_colour and overripe_colour must be three values in [0, 1]")
+        if not 0 <= self.old_leaf_fraction <= 1:
+            problems.append("old_leaf_fraction must be in [0, 1]")
+        if self.leaflet_width_ratio <= 0 or self.fruit_irregularity < 0:
+            problems.append("leaflet_width_ratio must be > 0 and fruit_irregularity >= 0")
         if self.misalign_translation_m < 0 or not 0 <= self.misalign_rotation_deg <= 180:
             problems.append("misalignment must be >= 0 (rotation at most 180 degrees)")
         if problems:
@@ -157,7 +183,11 @@ def make_params(preset: str = "demo", overrides: Mapping[str, Any] | None = None
     """The preset with ``overrides`` applied and validated."""
     if preset not in PRESETS:
         raise FruitpipeError(f"unknown synth preset {preset!r} (use {', '.join(PRESETS)})")
-    base = PRESETS[preset]
+    return with_overrides(PRESETS[preset], overrides)
+
+
+def with_overrides(base: SynthParams, overrides: Mapping[str, Any] | None) -> SynthParams:
+    """``base`` with single fields replaced (each checked against the field's type) and validated."""
     known = {f.name for f in fields(SynthParams)}
     changes = {}
     for name, value in (overrides or {}).items():
@@ -167,3 +197,8 @@ def make_params(preset: str = "demo", overrides: Mapping[str, Any] | None = None
     params = replace(base, **changes)
     params.validate()
     return params
+
+
+def scheduled(values: tuple[float, ...], transition: int) -> float:
+    """A per-transition schedule's value (transition 0: first to second session; the last repeats)."""
+    return values[min(transition, len(values) - 1)]

@@ -29,6 +29,7 @@ from fruitpipe.synth.shapes import (
     inside_fruit,
     leaflet_surface,
     rect_surface,
+    skin_colours,
     tube_surface,
 )
 
@@ -76,7 +77,7 @@ def scanner_poses(params: SynthParams, rng: np.random.Generator) -> list[np.ndar
 
 
 def session_light(params: SynthParams, rng: np.random.Generator) -> Light:
-    elevation, azimuth = np.deg2rad(rng.uniform(25, 75)), rng.uniform(-np.pi, np.pi)
+    elevation, azimuth = np.deg2rad(rng.uniform(*params.sun_elevation_deg)), rng.uniform(-np.pi, np.pi)
     direction = np.array(
         [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)]
     )
@@ -149,12 +150,14 @@ def _static_parts(params: SynthParams, sampler: _Sampler) -> list[Surface]:
     return parts
 
 
-def _fruit_parts(scene: SessionScene, sampler: _Sampler) -> tuple[list[Surface], list[Surface]]:
+def _fruit_parts(
+    scene: SessionScene, sampler: _Sampler, skin: np.ndarray
+) -> tuple[list[Surface], list[Surface]]:
     bodies, calyxes = [], []
     for pose in scene.fruits:
         h = sampler.spacing(pose.centre)
         body, calyx = fruit_local_surface(
-            pose.shape, pose.ripeness, pose.blush_phase, h, sampler.rng, pose.id
+            pose.shape, pose.ripeness, pose.blush_phase, h, sampler.rng, pose.id, skin
         )
         for part, out in ((body, bodies), (calyx, calyxes)):
             part.xyz = part.xyz @ pose.rotation.T + pose.calyx
@@ -222,7 +225,7 @@ def scene_surfaces(
 ) -> Surface:
     """Stratified samples of every surface in the session, dense enough for the z-buffer."""
     sampler = _Sampler(params, origins, rng)
-    bodies, calyxes = _fruit_parts(scene, sampler)
+    bodies, calyxes = _fruit_parts(scene, sampler, skin_colours(params.ripe_colour, params.overripe_colour))
     blades, petioles = _leaf_parts(scene, sampler)
     tubes = [
         tube_surface(path, radius, sampler.spacing(path[len(path) // 2]), rng, colour)

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from fruitpipe.synth.params import SynthParams
+from fruitpipe.synth.params import SynthParams, scheduled
 from fruitpipe.synth.shapes import FruitShape, fruit_proxies
 
 SETTING_RADIUS = (0.005, 0.007)  # size of a fruit the week it appears
@@ -61,7 +61,8 @@ class Fruit:
     truss: int
     shape: FruitShape  # at its final size
     setting_radius: float
-    age: float  # weeks since fruit set
+    growth_age: float  # weeks of growth since fruit set (a week counts growth_speed of that transition)
+    ripening_age: float  # weeks of ripening since fruit set (likewise with ripening_speed)
     ripening_rate: float
     pedicel: np.ndarray  # branch point -> calyx, in the row frame (persistent, then perturbed)
     hang: np.ndarray  # direction calyx -> tip
@@ -71,10 +72,10 @@ class Fruit:
 
     def radius(self, growth_per_week: float) -> float:
         final = self.shape.radius
-        return final - (final - self.setting_radius) * (1 - growth_per_week) ** self.age
+        return final - (final - self.setting_radius) * (1 - growth_per_week) ** self.growth_age
 
     def ripeness(self) -> float:
-        return float(min(1.0, self.age * self.ripening_rate))
+        return float(min(1.0, self.ripening_age * self.ripening_rate))
 
 
 @dataclass
@@ -209,9 +210,9 @@ class Row:
             radius=final,
             elongation=rng.uniform(*p.fruit_elongation),
             harmonics=(
-                rng.uniform(0, 0.07),
+                rng.uniform(0, 0.07 * p.fruit_irregularity),
                 rng.uniform(0, np.pi),
-                rng.uniform(0, 0.05),
+                rng.uniform(0, 0.05 * p.fruit_irregularity),
                 rng.uniform(0, np.pi),
             ),
             n_sepals=int(rng.integers(8, 12)),
@@ -231,6 +232,7 @@ class Row:
             shape,
             setting,
             age,
+            age,
             rng.uniform(*p.ripening_per_week),
             pedicel,
             hang,
@@ -243,23 +245,23 @@ class Row:
 
     def _new_leaf(self, plant: int) -> Leaf:
         rng, p = self.rng, self.p
-        old = rng.random() < 0.1
+        old = rng.random() < p.old_leaf_fraction
         front = (
             (0.50, 0.42, 0.14)
             if old and rng.random() < 0.5
             else (0.48, 0.20, 0.10)
             if old
-            else tuple(np.array([0.14, 0.40, 0.10]) * rng.uniform(0.8, 1.2))
+            else tuple(np.array(p.leaf_colour) * rng.uniform(0.8, 1.2))
         )
         back = tuple(np.clip(np.array(front) * 1.3 + 0.08, 0, 1))
         return Leaf(
             plant,
             rng.uniform(-np.pi, np.pi),
-            np.deg2rad(rng.uniform(30, 75)),
-            rng.uniform(0.08, 0.20),
+            np.deg2rad(rng.uniform(*p.leaf_elevation_deg)),
+            rng.uniform(*p.petiole_length),
             np.deg2rad(rng.uniform(-5, 40)),
             rng.uniform(*p.leaflet_length),
-            rng.uniform(2.0, 9.0),
+            rng.uniform(*p.leaf_droop),
             rng.uniform(-10.0, 10.0),
             (front, back),
         )
@@ -272,9 +274,11 @@ class Row:
     def advance(self, transition: int) -> tuple[list[int], list[int]]:
         """Age the row by a week: grow, ripen, harvest, set new fruit, turn leaves over."""
         rng, p = self.rng, self.p
+        growth, ripening = scheduled(p.growth_speed, transition), scheduled(p.ripening_speed, transition)
         for fruit in self.fruits.values():
-            fruit.age += 1.0
-        rate = p.harvest_rates[min(transition, len(p.harvest_rates) - 1)]
+            fruit.growth_age += growth
+            fruit.ripening_age += ripening
+        rate = scheduled(p.harvest_rates, transition)
         ids = np.array(sorted(self.fruits))
         n_remove = int(round(rate * len(ids)))
         harvested: list[int] = []
@@ -409,7 +413,7 @@ class Row:
             up = np.cross(mid, lateral)
             frame = np.stack([mid, lateral, up])
             length = leaf.leaflet_length * scale
-            leaflets.append((end, frame, length, 0.7 * length, leaf.droop, leaf.cup))
+            leaflets.append((end, frame, length, p.leaflet_width_ratio * length, leaf.droop, leaf.cup))
         return LeafPose(petiole, leaflets, leaf.colour)
 
 

@@ -38,6 +38,13 @@ _ACHENE_COLOURS = np.array(
 _PROFILE_T = np.linspace(0.0, 1.0, 257)
 
 
+def skin_colours(ripe: tuple[float, float, float], overripe: tuple[float, float, float]) -> np.ndarray:
+    """The skin colour stops with a cultivar's red (ripe) and dark red (fully ripe)."""
+    stops = _SKIN_COLOURS.copy()
+    stops[4], stops[5] = ripe, overripe
+    return stops
+
+
 @dataclass
 class Surface:
     """Samples of one or more surfaces; all arrays share the first dimension."""
@@ -176,9 +183,18 @@ def _sepal_height(shape: FruitShape, r: np.ndarray) -> np.ndarray:
 
 
 def fruit_local_surface(
-    shape: FruitShape, ripeness: float, blush_phase: float, h: float, rng: np.random.Generator, fruit_id: int
+    shape: FruitShape,
+    ripeness: float,
+    blush_phase: float,
+    h: float,
+    rng: np.random.Generator,
+    fruit_id: int,
+    skin_stops: np.ndarray = _SKIN_COLOURS,
 ) -> tuple[Surface, Surface]:
-    """(body, calyx) samples in the fruit's own frame; the body carries ``fruit_id``."""
+    """(body, calyx) samples in the fruit's own frame; the body carries ``fruit_id``.
+
+    ``skin_stops``: skin albedo at each ripeness stop (see :func:`skin_colours`).
+    """
     # rings equally spaced in arc length along the mean meridian
     rho_mean = shape.max_radius * _profile(_PROFILE_T)
     z = -shape.length * _PROFILE_T
@@ -199,7 +215,7 @@ def fruit_local_surface(
     normal[np.sum(normal * outward, axis=1) < 0] *= -1
 
     q = np.clip(ripeness + 0.25 * (t - 0.4) + 0.12 * np.cos(phi - blush_phase), 0.0, 1.0)
-    skin = np.stack([np.interp(q, _RIPENESS_STOPS, _SKIN_COLOURS[:, c]) for c in range(3)], axis=1)
+    skin = np.stack([np.interp(q, _RIPENESS_STOPS, skin_stops[:, c]) for c in range(3)], axis=1)
     seed = np.stack([np.interp(q, _RIPENESS_STOPS, _ACHENE_COLOURS[:, c]) for c in range(3)], axis=1)
     rows = np.floor(t * shape.achene_rows)
     achene = (
