@@ -163,7 +163,10 @@ def workflow_products(workdir: Path) -> dict[str, object]:
 
 def comparable(path: Path) -> object:
     """What must be equal between two runs of a file: its bytes, but for a model (a torch
-    checkpoint, or its JSON summary), whose recorded training time is a record of the run."""
+    checkpoint, or its JSON summary), whose recorded training time is a record of the run, and
+    an E57 scan, whose file carries a fresh GUID each time it is written."""
+    if path.suffix == ".e57":
+        return e57_content(path)
     if path.parent.name != "models" or path.suffix not in (".pt", ".json"):
         return path.read_bytes()
     if path.suffix == ".json":
@@ -171,6 +174,25 @@ def comparable(path: Path) -> object:
     import torch
 
     return plain(torch.load(path, map_location="cpu", weights_only=False))
+
+
+def e57_content(path: Path) -> list[object]:
+    """Every scan's fields and pose, as plain values."""
+    import pye57
+
+    scans = pye57.E57(str(path))
+    content = []
+    for index in range(scans.scan_count):
+        header = scans.get_header(index)
+        raw = scans.read_scan_raw(index)
+        content.append(
+            (
+                {key: raw[key].tobytes() for key in sorted(raw)},
+                header.rotation.tobytes(),
+                header.translation.tobytes(),
+            )
+        )
+    return content
 
 
 def plain(value: object) -> object:
