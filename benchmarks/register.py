@@ -10,7 +10,8 @@ registered onto the first, best of R runs each, the two alternating:
 - ours:  ``fruitpipe.geometry.register.estimate_transform`` (static-structure mask, ICP from
          the given pose, FPFH + RANSAC when that moved too far, coarse-to-fine
          point-to-plane ICP with a Tukey kernel, winner refined at the finest scale);
-- floor: open3d's plain global + local pipeline as its tutorial writes it: voxel
+- floor: open3d's plain global + local pipeline as its tutorial writes it (on the scales
+         ours derived, ``auto`` by default): voxel
          down-sampling at the coarse voxel, normals, FPFH, RANSAC, then one point-to-plane
          ICP at the finest voxel, on all points (no mask, no second start).
 
@@ -28,7 +29,12 @@ import time
 
 import numpy as np
 
-from fruitpipe.geometry.register import RegistrationSettings, estimate_transform, transform_error
+from fruitpipe.geometry.register import (
+    RegistrationSettings,
+    estimate_transform,
+    resolve_scales,
+    transform_error,
+)
 from fruitpipe.io.points import PointTable
 from fruitpipe.synth.params import make_params
 from fruitpipe.synth.season import generate_season
@@ -122,11 +128,12 @@ def main() -> None:
         first, second = generate_season(params, seed=args.seed).sessions
         reference, source = first.points(), second.points()
         truth = np.linalg.inv(first.to_row) @ second.to_row
+        scales = resolve_scales(settings, source.xyz, reference.xyz)  # the floor gets the same voxels
         ours_s = floor_s = float("inf")
         for _ in range(args.repeats):  # alternate, so a busy spell hurts both alike
             seconds, ours = timed_run(lambda: estimate_transform(source, reference, settings).matrix)
             ours_s = min(ours_s, seconds)
-            seconds, floor = timed_run(lambda: plain_open3d(source, reference, settings))
+            seconds, floor = timed_run(lambda: plain_open3d(source, reference, scales))
             floor_s = min(floor_s, seconds)
         ours_err = transform_error(ours, truth, reference.xyz)
         floor_err = transform_error(floor, truth, reference.xyz)

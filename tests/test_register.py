@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import logging
+import re
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -15,6 +18,7 @@ from fruitpipe.geometry.register import (
     check_quality,
     estimate_transform,
     read_transform,
+    resolve_scales,
     rotation_angle_deg,
     static_mask,
     transform_error,
@@ -23,6 +27,10 @@ from fruitpipe.io.points import PointTable
 
 TOLERANCE_M = 0.002
 TOLERANCE_DEG = 0.1
+# Fixed scales, tuned by hand for a strawberry row (`auto` derives about the same there).
+FIXED = RegistrationSettings(
+    voxel_size=0.005, coarse_voxel_size=0.04, fruit_clearance=0.04, max_correspondence=0.01, max_rmse=0.006
+)
 
 
 def rigid(axis, degrees: float, translation) -> np.ndarray:
@@ -285,3 +293,106 @@ def test_settings_are_validated():
         RegistrationSettings(method="point_to_point")
     with pytest.raises(FruitpipeError, match="voxel_size <= coarse_voxel_size"):
         RegistrationSettings(voxel_size=0.1, coarse_voxel_size=0.05)
+    with pytest.raises(FruitpipeError, match="voxel_size must be a length in metres or 'auto', got 'fine'"):
+        RegistrationSettings(voxel_size="fine")
+    with pytest.raises(FruitpipeError, match="max_rmse must be > 0, got -0.001"):
+        RegistrationSettings(max_rmse=-0.001)
+    with pytest.raises(FruitpipeError, match="fruit_clearance must be >= 0, got -1"):
+        RegistrationSettings(fruit_clearance=-1)
+    assert not RegistrationSettings().resolved
+    assert FIXED.resolved
+
+
+# ---------------------------------------------------------------- scales from the scene
+
+
+def scaled(table: PointTable, factor: float) -> PointTable:
+    return PointTable(table.xyz * factor, table.rgb, None, table.instance, dict(table.metadata))
+
+
+def test_auto_scales_follow_the_scene_and_fixed_ones_stay(reference):
+    row = resolve_scales(RegistrationSettings(), reference.xyz, reference.xyz)
+    # On the strawberry row: about the 4 cm / 5 mm / 1 cm / 6 mm tuned by hand.
+    assert 0.03 <= row.coarse_voxel_size <= 0.05 and 0.004 <= row.voxel_size <= 0.006
+    assert row.max_correspondence == pytest.approx(2 * row.voxel_size, rel=0.05)
+    assert row.max_rmse == pytest.approx(1.2 * row.voxel_size, rel=0.05)
+    # A seedling a twentieth the size gets scales a twentieth the size.
+    seedling = scaled(reference, 0.05).xyz
+    small = resolve_scales(RegistrationSettings(), seedling, seedling)
+    assert small.coarse_voxel_size == pytest.approx(row.coarse_voxel_size * 0.05, rel=0.05)
+    assert small.voxel_size == pytest.approx(row.voxel_size * 0.05, rel=0.05)
+    # Fixed values are kept; the auto ones fit around them.
+    mixed = resolve_scales(
+        RegistrationSettings(voxel_size=0.002, max_rmse=0.004), reference.xyz, reference.xyz
+    )
+    assert (mixed.voxel_size, mixed.coarse_voxel_size, mixed.max_rmse) == (
+        0.002,
+        row.coarse_voxel_size,
+        0.004,
+    )
+    assert mixed.max_correspondence == 0.004
+    with pytest.raises(FruitpipeError, match="no extent to derive scales from"):
+        resolve_scales(RegistrationSettings(), np.zeros((50, 3)), np.zeros((50, 3)))
+
+
+def test_default_scales_register_a_seedling_sized_scene(reference):
+    truth = rigid([0, 0, 1], 1.0, [0.0005, -0.0003, 0.0002])
+    source = as_scanned(scaled(row_scene(week=1), 0.05), truth)
+    result = estimate_transform(source, scaled(reference, 0.05), RegistrationSettings())
+    displacement, degrees = transform_error(result.matrix, truth, reference.xyz * 0.05)
+    assert displacement < TOLERANCE_M * 0.05 and degrees < TOLERANCE_DEG
+    check_quality(result, RegistrationSettings(), "seedling1", "seedling0")
+
+
+# ---------------------------------------------------------------- never worse than the start
+
+
+def diverging_icp(monkeypatch, at_distances=None):
+    """Make open3d's point-to-plane ICP run off by 9 m at the given distances (all when None)."""
+    import open3d as o3d
+
+    registration = o3d.pipelines.registration
+    real = registration.registration_icp
+
+    def run_off(source, target, distance, init, *args):
+        if at_distances is not None and not any(np.isclose(distance, d) for d in at_distances):
+            return real(source, target, distance, init, *args)
+        far = np.array(init, dtype=np.float64)
+        far[:3, 3] += [9.0, 0.0, 0.0]
+        return SimpleNamespace(transformation=far, fitness=0.0, inlier_rmse=0.0)
+
+    monkeypatch.setattr(registration, "registration_icp", run_off)
+
+
+def test_a_diverging_level_is_dropped_and_the_finer_levels_carry_on(reference, monkeypatch, caplog):
+    diverging_icp(monkeypatch, at_distances=[2 * FIXED.coarse_voxel_size])
+    truth = rigid([0, 0, 1], 1.0, [0.01, -0.005, 0.003])
+    source = as_scanned(row_scene(week=1), truth)
+    with caplog.at_level(logging.INFO, logger="fruitpipe"):
+        result = estimate_transform(source, reference, FIXED)
+    assert result.rejected_levels == 1 and result.start == "given"
+    assert re.search(
+        r"ICP at 0\.0400 m diverged \(fitness 1\.000, RMSE [\d.]+ m -> fitness 0\.000", caplog.text
+    )
+    displacement, degrees = transform_error(result.matrix, truth, reference.xyz)
+    assert displacement < TOLERANCE_M and degrees < TOLERANCE_DEG
+
+
+@pytest.mark.parametrize("coarse", ["never", "always"])
+def test_when_every_level_diverges_the_start_is_kept(reference, monkeypatch, coarse):
+    diverging_icp(monkeypatch)
+    source = row_scene(week=1)  # already in the reference's frame
+    result = estimate_transform(source, reference, RegistrationSettings(coarse=coarse))
+    assert result.rejected_levels > 0
+    assert result.fitness >= result.identity_fitness > 0.8
+    displacement, degrees = transform_error(result.matrix, np.eye(4), reference.xyz)
+    assert displacement < 0.01 and degrees < 1.0  # the identity, or RANSAC's start if it fits better
+    if coarse == "never":
+        np.testing.assert_array_equal(result.matrix, np.eye(4))
+
+
+def test_icp_never_fits_worse_than_the_pose_as_given(reference):
+    # An already registered pair: whatever ICP does, the result fits at least as well.
+    result = estimate_transform(row_scene(week=1), reference, RegistrationSettings())
+    assert result.fitness >= result.identity_fitness
+    assert result.fitness > result.identity_fitness or result.inlier_rmse <= result.identity_inlier_rmse

@@ -47,6 +47,11 @@ def test_icp_writes_aligned_points_and_report(season):
     displacement, degrees = transform_error(matrix, truth, reference.xyz)
     assert displacement < 0.002 and degrees < 0.1
     assert report["fitness"] >= 0.8 and report["inlier_rmse"] <= 0.006 and report["coarse_run"] is True
+    # As given, the scanner frame is 0.5 m off: almost nothing is within reach.
+    assert report["identity_fitness"] < 0.2 and report["identity_inlier_rmse"] <= report["max_correspondence"]
+    assert (
+        0.004 <= report["voxel_size"] <= 0.006 and report["rejected_levels"] >= 0
+    )  # auto scales, as derived
 
     scanned = read_points(root / "week1.parquet")
     aligned = read_points(root / "out" / "week1.parquet")
@@ -139,3 +144,12 @@ def test_given_translation_only_matrix_moves_points_exactly(season, tmp_path):
         np.broadcast_to([0.25, -1.0, 2.0], scanned.xyz.shape),
         atol=1e-12,
     )
+
+
+def test_fixed_scales_on_the_command_line_are_used_and_reported(season):
+    root, _ = season
+    args = ["--transform", "icp", "--reference", str(root / "week0.parquet"), "--voxel-size", "0.006"]
+    assert register(root, *args, "--coarse-voxel-size", "auto", "--max-correspondence", "0.012") == 0
+    report = json.loads((root / "out" / "week1.json").read_text())
+    assert (report["voxel_size"], report["max_correspondence"]) == (0.006, 0.012)
+    assert report["fitness"] >= report["identity_fitness"]

@@ -4,7 +4,8 @@
 :mod:`fruitpipe.geometry.register` for the formats), or ``icp`` (estimate it onto
 ``--reference``; without a reference the session *is* the reference and gets the identity).
 Writes the moved point table (its metadata records the matrix) and a JSON report with the
-matrix, fitness and inlier RMSE. A poor estimate fails naming the session and the figures.
+matrix, the fitness and inlier RMSE of the result and of the identity, and the scales used
+(``auto`` ones as derived from the scene). A poor estimate fails naming the session and the figures.
 """
 
 from __future__ import annotations
@@ -18,7 +19,12 @@ HELP = "align a session's points onto the reference session (ICP, a matrix file,
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from fruitpipe.geometry.registration_settings import COARSE_MODES, ICP_METHODS, RegistrationSettings
+    from fruitpipe.geometry.registration_settings import (
+        COARSE_MODES,
+        ICP_METHODS,
+        RegistrationSettings,
+        parse_scale,
+    )
 
     defaults = RegistrationSettings()
     parser.add_argument("points", type=Path, help="the session's point table (scanner frame)")
@@ -51,18 +57,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=[],
         help="fruit table of the reference session (repeatable)",
     )
-    parser.add_argument("--voxel-size", type=float, default=defaults.voxel_size, help="finest ICP voxel (m)")
+    parser.add_argument(
+        "--voxel-size",
+        type=parse_scale,
+        default=defaults.voxel_size,
+        help="finest ICP voxel (m), or auto: an eighth of the coarse voxel, at least the point spacing",
+    )
     parser.add_argument(
         "--coarse-voxel-size",
-        type=float,
+        type=parse_scale,
         default=defaults.coarse_voxel_size,
-        help="FPFH/RANSAC voxel and first ICP scale (m)",
+        help="FPFH/RANSAC voxel and first ICP scale (m), or auto: an eighth of the scene's thinnest "
+        "extent, at least 8 point spacings",
     )
     parser.add_argument(
         "--fruit-clearance",
-        type=float,
+        type=parse_scale,
         default=defaults.fruit_clearance,
-        help="static points are at least this far from fruit (m)",
+        help="static points are at least this far from fruit (m), or auto: the coarse voxel",
     )
     parser.add_argument(
         "--coarse",
@@ -74,18 +86,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--method", choices=ICP_METHODS, default=defaults.method, help="ICP variant")
     parser.add_argument(
         "--max-correspondence",
-        type=float,
+        type=parse_scale,
         default=defaults.max_correspondence,
-        help="distance for the reported fitness and inlier RMSE (m)",
+        help="distance for the reported fitness and inlier RMSE (m), or auto: 2 voxels",
     )
     parser.add_argument(
         "--min-fitness", type=float, default=defaults.min_fitness, help="fail when the fitness is below this"
     )
     parser.add_argument(
         "--max-rmse",
-        type=float,
+        type=parse_scale,
         default=defaults.max_rmse,
-        help="fail when the inlier RMSE is above this (m)",
+        help="fail when the inlier RMSE is above this (m), or auto: 1.2 voxels",
     )
     parser.add_argument("--ransac-iterations", type=int, default=defaults.ransac_iterations)
     parser.add_argument("--ransac-confidence", type=float, default=defaults.ransac_confidence)
@@ -142,10 +154,13 @@ def run(args: argparse.Namespace) -> int:
         matrix = result.matrix
         report.update(method="icp", reference=reference_name, **result.to_dict())
         log.info(
-            "%s: fitness %.3f, inlier RMSE %.2f mm, rotation %.3f deg, translation %.4f m",
+            "%s: fitness %.3f, inlier RMSE %.2f mm (as given: %.3f, %.2f mm), rotation %.3f deg, "
+            "translation %.4f m",
             session,
             result.fitness,
             result.inlier_rmse * 1000,
+            result.identity_fitness,
+            result.identity_inlier_rmse * 1000,
             report["rotation_deg"],
             report["translation_m"],
         )

@@ -10,7 +10,10 @@ poor), the initial misalignment was large, and ICP may have slid a plant onto it
 neighbour along the row, which looks as good as the right answer to ICP but not to
 feature matching. Then a coarse alignment from FPFH features + RANSAC is refined the same
 way and the start with the better fitness wins; the winner alone is refined at the
-finest scale (by coloured ICP if asked).
+finest scale (by coloured ICP if asked). A level, a start's refinement or the result that
+fits worse than its own input is dropped (ICP can run off on thin or degenerate
+structure), so the estimate never fits worse than the pose as given. Scales left ``auto``
+come from the scenes' point spacing and extent (:func:`resolve_scales`).
 
 Transform files (the sheet's ``transform`` column) map scanner coordinates onto the row
 frame, ``p_row = M @ [p_scanner, 1]``, and may be:
@@ -27,7 +30,7 @@ The matrix must be rigid: orthonormal rotation with determinant +1 and last row
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +38,7 @@ import pandas as pd
 from scipy.spatial import cKDTree
 
 from fruitpipe.errors import FruitpipeError, input_error
-from fruitpipe.geometry.registration_settings import RegistrationSettings
+from fruitpipe.geometry.registration_settings import AUTO, RegistrationSettings
 from fruitpipe.io.points import PointTable, metadata_json
 from fruitpipe.log import log
 
@@ -135,12 +138,19 @@ class Registration:
     """The estimate of one session onto its reference, as written to the report JSON."""
 
     matrix: np.ndarray
-    fitness: float
+    fitness: float  # of the result, at max_correspondence
     inlier_rmse: float
+    identity_fitness: float  # of the session as given, at the same distance
+    identity_inlier_rmse: float
     coarse_run: bool  # whether FPFH + RANSAC ran
     start: str  # "given" or "coarse": the start whose refinement won
+    rejected_levels: int  # ICP levels not kept because they fit worse than their input
     source_points: int
     reference_points: int
+    voxel_size: float  # the scales used (``auto`` ones as derived from the scene)
+    coarse_voxel_size: float
+    max_correspondence: float
+    max_rmse: float
 
     def to_dict(self) -> dict:
         out = asdict(self)
@@ -148,6 +158,119 @@ class Registration:
         out["rotation_deg"] = rotation_angle_deg(self.matrix[:3, :3])
         out["translation_m"] = float(np.linalg.norm(self.matrix[:3, 3]))
         return out
+
+
+@dataclass(frozen=True)
+class Fit:
+    """Share of the source voxels with a reference voxel within a distance, and their RMSE."""
+
+    fitness: float
+    inlier_rmse: float
+    points: int  # source voxels the fitness is a share of
+
+    def worse_than(self, other: Fit) -> bool:
+        """Fitness decides, the RMSE breaks ties: the RMSE of a handful of inliers says
+        nothing, so it may not veto a pose that brings more of the scene into reach."""
+        if self.fitness != other.fitness:
+            return self.fitness < other.fitness
+        return self.inlier_rmse > other.inlier_rmse
+
+    def clearly_worse_than(self, other: Fit) -> bool:
+        """Worse by more than the figures resolve: a fitness lower by more than one standard
+        error of a share, or one within it and an RMSE higher by more than 1/sqrt(inliers).
+
+        A converged ICP step moves a pose by a fraction of a millimetre and flips a few
+        voxels across the distance either way; a level that runs off loses far more.
+        """
+        share_error = max(np.sqrt(other.fitness * (1.0 - other.fitness) / other.points), 1.0 / other.points)
+        if abs(self.fitness - other.fitness) > share_error:
+            return self.fitness < other.fitness
+        inliers = max(1.0, other.fitness * other.points)
+        return self.inlier_rmse > other.inlier_rmse * (1.0 + 1.0 / np.sqrt(inliers))
+
+    def __str__(self) -> str:
+        return f"fitness {self.fitness:.3f}, RMSE {self.inlier_rmse:.5f} m"
+
+
+def point_spacing(xyz: np.ndarray, sample: int = 20000) -> float:
+    """Median distance from a point to its nearest distinct neighbour (on a strided sample)."""
+    distance, _ = cKDTree(xyz).query(xyz[:: max(1, len(xyz) // sample)], k=2)
+    distinct = distance[:, 1][distance[:, 1] > 0]
+    return float(np.median(distinct)) if len(distinct) else 0.0
+
+
+def thinnest_extent(xyz: np.ndarray, sample: int = 20000) -> float:
+    """The scene's smallest 1st-99th percentile extent along its principal axes: a row's
+    width or height, a seedling's size, whatever frame the scanner wrote it in."""
+    points = xyz[:: max(1, len(xyz) // sample)]
+    centred = points - points.mean(axis=0)
+    _, _, axes = np.linalg.svd(centred, full_matrices=False)
+    low, high = np.percentile(centred @ axes.T, [1, 99], axis=0)
+    return float((high - low).min())
+
+
+def resolve_scales(
+    settings: RegistrationSettings, source_xyz: np.ndarray, reference_xyz: np.ndarray
+) -> RegistrationSettings:
+    """``settings`` with every ``auto`` scale derived from the two scenes.
+
+    The coarse voxel is an eighth of the thinner scene's thinnest extent (features then
+    span plant and gutter, not leaf texture), and at least 8 point spacings; the finest
+    voxel is an eighth of the coarse one, and at least one spacing (a finer voxel holds
+    no more than one point). The fruit clearance is the coarse voxel (what the coarsest
+    features would see of a fruit), fitness is measured at 2 finest voxels and the RMSE
+    bound is 1.2 voxels: on a strawberry row, the 4 cm / 5 mm / 4 cm / 1 cm / 6 mm tuned
+    by hand.
+    """
+    if settings.resolved:
+        return settings
+    for label, xyz in (("source", source_xyz), ("reference", reference_xyz)):
+        if len(xyz) < 10:
+            raise FruitpipeError(f"registration: the {label} has only {len(xyz)} points; nothing to register")
+    spacing = max(point_spacing(source_xyz), point_spacing(reference_xyz))
+    thinnest = min(thinnest_extent(source_xyz), thinnest_extent(reference_xyz))
+    coarse = settings.coarse_voxel_size
+    if coarse == AUTO:
+        coarse = _two_digits(max(thinnest / 8.0, 8.0 * spacing))
+        if settings.voxel_size != AUTO:
+            coarse = max(coarse, settings.voxel_size)
+    voxel = settings.voxel_size
+    if voxel == AUTO:
+        voxel = min(_two_digits(max(coarse / 8.0, spacing)), coarse)
+    if not voxel > 0:
+        raise FruitpipeError(
+            "registration: the scenes have no extent to derive scales from; give voxel_size and "
+            "coarse_voxel_size in metres"
+        )
+    resolved = replace(
+        settings,
+        voxel_size=voxel,
+        coarse_voxel_size=coarse,
+        fruit_clearance=coarse if settings.fruit_clearance == AUTO else settings.fruit_clearance,
+        max_correspondence=_auto_or(settings.max_correspondence, 2.0 * voxel),
+        max_rmse=_auto_or(settings.max_rmse, 1.2 * voxel),
+    )
+    log.info(
+        "registration: scales (point spacing %.2g m, thinnest extent %.2g m): voxel %.2g m, coarse "
+        "voxel %.2g m, fruit clearance %.2g m, fitness at %.2g m, RMSE bound %.2g m",
+        spacing,
+        thinnest,
+        resolved.voxel_size,
+        resolved.coarse_voxel_size,
+        resolved.fruit_clearance,
+        resolved.max_correspondence,
+        resolved.max_rmse,
+    )
+    return resolved
+
+
+def _two_digits(value: float) -> float:
+    """Two significant digits, so a derived scale reads well and does not follow noise."""
+    return float(f"{value:.2g}")
+
+
+def _auto_or(value: float | str, derived: float) -> float:
+    return _two_digits(derived) if value == AUTO else value
 
 
 def static_mask(
@@ -179,21 +302,29 @@ def estimate_transform(
     source_fruits: list[pd.DataFrame] = (),
     reference_fruits: list[pd.DataFrame] = (),
 ) -> Registration:
-    """Rigid transform taking ``source`` onto ``reference``, estimated on static structure."""
+    """Rigid transform taking ``source`` onto ``reference``, estimated on static structure.
+
+    Every ICP level and every start's refinement is kept only when it fits no worse than
+    its own input at the same distance (:meth:`Fit.clearly_worse_than`), and the result
+    only when it fits no worse than the pose as given (:meth:`Fit.worse_than`).
+    """
     import open3d as o3d
 
     o3d.utility.random.seed(settings.seed)
     o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)  # its warnings bypass our log
-    reg = o3d.pipelines.registration
+    settings = resolve_scales(settings, source.xyz, reference.xyz)
     src_static = source.subset(
         static_mask(source, settings.fruit_clearance, source_fruits, settings.voxel_size)
     )
     ref_static = reference.subset(
         static_mask(reference, settings.fruit_clearance, reference_fruits, settings.voxel_size)
     )
+    # ICP linearises rotations about the origin: far from it (a scanner frame), a small
+    # turn becomes a large shift and the solve can run off, so all runs about the scene.
+    centre = ref_static.xyz.mean(axis=0) if len(ref_static) else np.zeros(3)
     scales = _scales(settings.voxel_size, settings.coarse_voxel_size)
-    src_clouds = {s: _cloud(src_static, s) for s in scales}
-    ref_clouds = {s: _cloud(ref_static, s) for s in scales}
+    src_clouds = {s: _cloud(src_static, s, centre) for s in scales}
+    ref_clouds = {s: _cloud(ref_static, s, centre) for s in scales}
     for label, clouds in (("source", src_clouds), ("reference", ref_clouds)):
         if len(clouds[scales[0]].points) < 10:
             raise FruitpipeError(
@@ -201,28 +332,62 @@ def estimate_transform(
                 f"voxels at {scales[0]} m; nothing to register on"
             )
 
-    coarse_src, coarse_ref = src_clouds[scales[0]], ref_clouds[scales[0]]
-    finest_src, finest_ref = src_clouds[scales[-1]], ref_clouds[scales[-1]]
+    def fit(matrix: np.ndarray, scale: float, distance: float) -> Fit:
+        quality = o3d.pipelines.registration.evaluate_registration(
+            src_clouds[scale], ref_clouds[scale], distance, matrix
+        )
+        return Fit(float(quality.fitness), float(quality.inlier_rmse), len(src_clouds[scale].points))
+
+    rejected = 0
+
+    def refined(matrix: np.ndarray, levels: list[float], colored: bool = False) -> np.ndarray:
+        nonlocal rejected
+        for scale in levels:
+            before = fit(matrix, scale, 2.0 * scale)
+            if before.fitness == 0.0:
+                continue  # nothing within reach at this scale
+            candidate = _refine(src_clouds[scale], ref_clouds[scale], scale, matrix, settings, colored)
+            after = fit(candidate, scale, 2.0 * scale)
+            log.debug("registration: ICP at %.4f m: %s -> %s", scale, before, after)
+            if not after.clearly_worse_than(before):
+                matrix = candidate
+            else:
+                rejected += 1
+                log.info(
+                    "registration: ICP at %.4f m %s (%s -> %s at %.4f m); not kept, the pose before goes on",
+                    scale,
+                    "diverged" if after.fitness < 0.5 * before.fitness else "fit worse",
+                    before,
+                    after,
+                    2.0 * scale,
+                )
+        return matrix
+
     # Each start is refined down to the last-but-finest scale and compared there; only the
     # winner pays for the finest scale, which costs as much as all coarser ones together.
     probe = scales[:-1] or scales
     probe_distance = max(settings.max_correspondence, 2.0 * probe[-1])
 
-    def refined(matrix: np.ndarray, levels: list[float], colored: bool = False) -> np.ndarray:
-        for scale in levels:
-            matrix = _refine(src_clouds[scale], ref_clouds[scale], scale, matrix, settings, colored)
-        return matrix
+    def probe_fit(matrix: np.ndarray) -> Fit:
+        return fit(matrix, probe[-1], probe_distance)
 
-    def probe_fitness(matrix: np.ndarray) -> float:
-        return reg.evaluate_registration(
-            src_clouds[probe[-1]], ref_clouds[probe[-1]], probe_distance, matrix
-        ).fitness
+    def refined_start(start: np.ndarray, name: str) -> np.ndarray:
+        matrix = refined(start, probe)
+        if not probe_fit(matrix).clearly_worse_than(probe_fit(start)):
+            return matrix
+        log.info(
+            "registration: ICP from the %s start fit worse (%s) than the start (%s); the start carries on",
+            name,
+            probe_fit(matrix),
+            probe_fit(start),
+        )
+        return start
 
     matrix, start, coarse_run = None, "coarse", settings.coarse == "always"
     if not coarse_run:
-        matrix, start = refined(np.eye(4), probe), "given"
-        moved = _largest_displacement(matrix, np.asarray(coarse_src.points))
-        fitness = probe_fitness(matrix)
+        matrix, start = refined_start(np.eye(4), "given"), "given"
+        moved = _largest_displacement(matrix, np.asarray(src_clouds[scales[0]].points))
+        fitness = probe_fit(matrix).fitness
         log.info("registration: ICP from the given pose moved it by %.3f m (fitness %.3f)", moved, fitness)
         # ICP is trusted for small corrections only; a large one may be a slide along the
         # row onto the wrong plant, so the feature-based start has to confirm or beat it.
@@ -230,22 +395,49 @@ def estimate_transform(
             moved > settings.coarse_voxel_size or fitness < settings.min_fitness
         )
     if coarse_run:
-        candidate = refined(_coarse_alignment(coarse_src, coarse_ref, scales[0], settings), probe)
-        if matrix is None or probe_fitness(candidate) > probe_fitness(matrix):
+        coarse = _coarse_alignment(src_clouds[scales[0]], ref_clouds[scales[0]], scales[0], settings)
+        candidate = refined_start(coarse, "coarse")
+        if matrix is None or probe_fit(candidate).fitness > probe_fit(matrix).fitness:
             matrix, start = candidate, "coarse"
     if len(scales) > 1 or settings.method == "colored":
         matrix = refined(matrix, scales[-1:], colored=settings.method == "colored")
-    matrix = np.round(matrix, MATRIX_DECIMALS)
-    quality = reg.evaluate_registration(finest_src, finest_ref, settings.max_correspondence, matrix)
+
+    finest = scales[-1]
+    identity = fit(np.eye(4), finest, settings.max_correspondence)
+    matrix = np.round(_conjugated(matrix, centre), MATRIX_DECIMALS)
+    quality = fit(_conjugated(matrix, -centre), finest, settings.max_correspondence)
+    if quality.worse_than(identity):
+        log.info(
+            "registration: the estimate (%s) fits worse than the pose as given (%s); keeping that",
+            quality,
+            identity,
+        )
+        matrix, quality, start = np.eye(4), identity, "given"
     return Registration(
         matrix=matrix,
-        fitness=float(quality.fitness),
-        inlier_rmse=float(quality.inlier_rmse),
+        fitness=quality.fitness,
+        inlier_rmse=quality.inlier_rmse,
+        identity_fitness=identity.fitness,
+        identity_inlier_rmse=identity.inlier_rmse,
         coarse_run=bool(coarse_run),
         start=start,
-        source_points=len(finest_src.points),
-        reference_points=len(finest_ref.points),
+        rejected_levels=rejected,
+        source_points=len(src_clouds[finest].points),
+        reference_points=len(ref_clouds[finest].points),
+        voxel_size=settings.voxel_size,
+        coarse_voxel_size=settings.coarse_voxel_size,
+        max_correspondence=settings.max_correspondence,
+        max_rmse=settings.max_rmse,
     )
+
+
+def _conjugated(matrix: np.ndarray, shift: np.ndarray) -> np.ndarray:
+    """``matrix`` of the frame shifted by ``-shift``, written in the unshifted frame."""
+    move = np.eye(4)
+    move[:3, 3] = shift
+    back = np.eye(4)
+    back[:3, 3] = -shift
+    return move @ matrix @ back
 
 
 def _largest_displacement(matrix: np.ndarray, xyz: np.ndarray) -> float:
@@ -254,34 +446,37 @@ def _largest_displacement(matrix: np.ndarray, xyz: np.ndarray) -> float:
 
 
 def check_quality(result: Registration, settings: RegistrationSettings, session: str, reference: str) -> None:
-    """Fail loudly when the estimate is not good enough to match fruit on."""
+    """Fail loudly when the estimate is not good enough to match fruit on (the RMSE bound
+    and the distance are the ones the estimate ran with, ``auto`` ones as derived)."""
     problems = []
     if result.fitness < settings.min_fitness:
         problems.append(f"fitness {result.fitness:.3f} < {settings.min_fitness:.3f}")
-    if result.inlier_rmse > settings.max_rmse:
-        problems.append(f"inlier RMSE {result.inlier_rmse * 1000:.2f} mm > {settings.max_rmse * 1000:.2f} mm")
+    if result.inlier_rmse > result.max_rmse:
+        problems.append(f"inlier RMSE {result.inlier_rmse * 1000:.2f} mm > {result.max_rmse * 1000:.2f} mm")
     if problems:
         raise FruitpipeError(
             f"session {session}: registration onto {reference} is poor: {', '.join(problems)} "
-            f"(at {settings.max_correspondence * 1000:.1f} mm correspondence distance)"
+            f"(at {result.max_correspondence * 1000:.1f} mm correspondence distance)"
         )
 
 
 def _scales(finest: float, coarsest: float) -> list[float]:
-    """Voxel sizes from coarse to fine, halving each time, ending exactly at ``finest``."""
+    """Voxel sizes from coarse to fine, halving each time, ending exactly at ``finest``
+    (a halving that would land within 1.5x of it goes straight there)."""
     scales = [coarsest]
-    while scales[-1] / 2.0 > finest * 1.0001:
+    while scales[-1] / 2.0 > finest * 1.5:
         scales.append(scales[-1] / 2.0)
     if scales[-1] != finest:
         scales.append(finest)
     return scales
 
 
-def _cloud(table: PointTable, voxel_size: float):
-    """Voxel-averaged open3d cloud with normals (point-to-plane and coloured ICP need them)."""
+def _cloud(table: PointTable, voxel_size: float, centre: np.ndarray):
+    """Voxel-averaged open3d cloud about ``centre``, with normals (point-to-plane and
+    coloured ICP need them)."""
     import open3d as o3d
 
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(table.xyz))
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(table.xyz - centre))
     cloud.colors = o3d.utility.Vector3dVector(table.rgb.astype(np.float64) / 255.0)
     cloud = cloud.voxel_down_sample(voxel_size)
     cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2.5 * voxel_size, max_nn=30))
@@ -326,8 +521,6 @@ def _refine(
     reg = o3d.pipelines.registration
     distance = 2.0 * voxel_size
     criteria = reg.ICPConvergenceCriteria(1e-6, 1e-6, settings.icp_iterations)
-    if reg.evaluate_registration(source, reference, distance, init).fitness == 0.0:
-        return init  # nothing within reach at this scale
     loss = reg.TukeyLoss(k=voxel_size)
     if colored:
         estimation = reg.TransformationEstimationForColoredICP(kernel=loss)
@@ -335,10 +528,4 @@ def _refine(
     else:
         estimation = reg.TransformationEstimationPointToPlane(loss)
         result = reg.registration_icp(source, reference, distance, init, estimation, criteria)
-    log.debug(
-        "registration: ICP at %.4f m: fitness %.3f, RMSE %.5f m",
-        voxel_size,
-        result.fitness,
-        result.inlier_rmse,
-    )
     return np.asarray(result.transformation)

@@ -6,26 +6,30 @@ importing open3d, scipy and pandas (every ``fruitpipe`` call builds the whole pa
 
 from __future__ import annotations
 
+import argparse
+import math
 from dataclasses import dataclass
 
 from fruitpipe.errors import FruitpipeError
 
 COARSE_MODES = ("auto", "always", "never")
 ICP_METHODS = ("point_to_plane", "colored")
+AUTO = "auto"  # a scale derived from the scene (see fruitpipe.geometry.register.resolve_scales)
+AUTO_SCALES = ("voxel_size", "coarse_voxel_size", "fruit_clearance", "max_correspondence", "max_rmse")
 
 
 @dataclass(frozen=True)
 class RegistrationSettings:
     """Every knob of the estimate (config section ``registration``)."""
 
-    voxel_size: float = 0.005  # finest ICP scale (m)
-    coarse_voxel_size: float = 0.04  # FPFH + RANSAC scale, and the first ICP scale (m)
-    fruit_clearance: float = 0.04  # static points are at least this far from fruit (m)
+    voxel_size: float | str = AUTO  # finest ICP scale (m), or auto
+    coarse_voxel_size: float | str = AUTO  # FPFH + RANSAC scale, and the first ICP scale (m), or auto
+    fruit_clearance: float | str = AUTO  # static points are at least this far from fruit (m), or auto
     coarse: str = "auto"  # auto: FPFH + RANSAC when ICP alone moves > coarse_voxel_size
     method: str = "point_to_plane"  # or "colored"
-    max_correspondence: float = 0.01  # distance for the reported fitness / inlier RMSE (m)
+    max_correspondence: float | str = AUTO  # distance for the reported fitness / inlier RMSE (m), or auto
     min_fitness: float = 0.8  # poorer registrations fail
-    max_rmse: float = 0.006  # (m) poorer ones fail; includes ~0.8 voxel of sampling spacing
+    max_rmse: float | str = AUTO  # (m) poorer ones fail; includes ~0.8 voxel of sampling spacing, or auto
     ransac_iterations: int = 200000
     ransac_confidence: float = 0.9999
     icp_iterations: int = 60
@@ -40,5 +44,34 @@ class RegistrationSettings:
             raise FruitpipeError(
                 f"registration: method must be one of {', '.join(ICP_METHODS)}, got {self.method!r}"
             )
-        if not 0 < self.voxel_size <= self.coarse_voxel_size:
-            raise FruitpipeError("registration: need 0 < voxel_size <= coarse_voxel_size")
+        for name in AUTO_SCALES:
+            value = getattr(self, name)
+            if value == AUTO:
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise FruitpipeError(
+                    f"registration: {name} must be a length in metres or 'auto', got {value!r}"
+                )
+            bound = ">=" if name == "fruit_clearance" else ">"  # no clearance: every point is static
+            if value < 0 or (value == 0 and bound == ">"):
+                raise FruitpipeError(f"registration: {name} must be {bound} 0, got {value!r}")
+        if AUTO not in (self.voxel_size, self.coarse_voxel_size) and self.voxel_size > self.coarse_voxel_size:
+            raise FruitpipeError(
+                f"registration: need voxel_size <= coarse_voxel_size, got {self.voxel_size} > "
+                f"{self.coarse_voxel_size}"
+            )
+
+    @property
+    def resolved(self) -> bool:
+        """Whether no scale is left ``auto``."""
+        return all(getattr(self, name) != AUTO for name in AUTO_SCALES)
+
+
+def parse_scale(text: str) -> float | str:
+    """A command-line scale: ``auto`` or a number of metres."""
+    if text.strip().lower() == AUTO:
+        return AUTO
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected metres or 'auto', got {text!r}") from None
