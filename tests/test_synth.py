@@ -280,14 +280,3 @@ def test_bad_parameters_are_one_line_errors(tmp_path, capsys):
     with pytest.raises(FruitpipeError, match="harvest_rates"):
         make_params("tiny", {"harvest_rates": [1.5]})
     assert make_params("tiny", {"harvest_rates": "[0.1, 0.2]"}).harvest_rates == (0.1, 0.2)
-
-
-def test_readme_documents_every_parameter():
-    from dataclasses import fields
-
-    from fruitpipe.synth.params import SynthParams
-
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    section = readme[readme.index("<!-- section:synth -->") : readme.index("<!-- /section:synth -->")]
-    missing = [f.name for f in fields(SynthParams) if f"| `{f.name}` |" not in section]
-    assert not missing

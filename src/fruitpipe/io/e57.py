@@ -4,7 +4,7 @@ pye57's ``read_scan`` reads colours into 8-bit buffers (16-bit colour fails) and
 extension fields (``las:``, ``nor:``), so the compressed vectors are read here directly:
 each field into a buffer of a type that holds it, in chunks (progress on long reads).
 
-Rules (README, section ingest):
+Rules (docs/formats.md, "Ingest"):
 - every scan in ``/data3D``, in file order, transformed to the file frame by its pose
   (unit quaternion w,x,y,z + translation; a missing rotation or translation is identity);
 - Cartesian coordinates when present, else spherical (range, azimuth, elevation) converted;

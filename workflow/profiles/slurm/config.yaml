@@ -1,4 +1,4 @@
-# Running on a SLURM cluster (README, "Running on a cluster"):
+# Running on a SLURM cluster (docs/cluster.md):
 #   snakemake --profile workflow/profiles/slurm results/reid_metrics.csv
 # Needs snakemake-executor-plugin-slurm (in environment.lock). Every job is one sbatch
 # submission sized by its rule's threads and resources (mem_mb, runtime in minutes, gpu on
