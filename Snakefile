@@ -6,7 +6,7 @@
 #
 # The base configuration is config/config.yaml beside this file (so --directory runs
 # share it); --configfile and --config override its keys. Every output path is relative
-# to the working directory. See README.md, section "The pipeline".
+# to the working directory. See docs/pipeline.md.
 import shlex
 import shutil
 import sys

@@ -5,12 +5,12 @@ seed: 0
 
 # The synthetic strawberry row written by `fruitpipe synth` (only used by the demo sheet).
 synth:
-  preset: demo        # demo | tiny (see README, "The synthetic strawberry row")
+  preset: demo        # demo | tiny (docs/synth.md)
   out_dir: results/demo
   overrides: {}       # any preset parameter, e.g. {row_length: 1.0, angular_step_deg: 0.1};
                       # {misalign_translation_m: 0.5, misalign_rotation_deg: 20} misaligns every session
 
-# Session registration (README, "Registration"): align each session onto the reference.
+# Session registration (docs/registration.md): align each session onto the reference.
 registration:
   reference: first          # first (session by date: no chain) | previous (the preceding session)
   transform: none           # used when the sheet has no `transform` column: none | icp | a matrix file
@@ -26,12 +26,12 @@ registration:
   ransac_confidence: 0.9999
   icp_iterations: 60
 
-# Learned re-identification (README, "Learned matcher"): support clouds, encoder input,
+# Learned re-identification (docs/reid.md, "Learned matcher"): support clouds, encoder input,
 # attention matcher and its training on the train/val pairs (seed: the top-level `seed`).
 reid:
   support:
     radius: 0.05          # (m) scan points within this distance of a fruit centre form its support
-    voxel_size: 0.002     # (m) voxel of the sparse encoder (chosen by validation mF1, README)
+    voxel_size: 0.002     # (m) voxel of the sparse encoder (chosen by validation mF1, docs/experiments.md)
     max_points: 1024      # seeded random subset of denser supports
   matcher:
     descriptor_dim: 64    # z, the encoder's last channel count
@@ -43,7 +43,7 @@ reid:
     pe_scale: 0.05        # (m) offsets are divided by this before encoding
     match_radius: 0.05    # (m) h: farther candidates get probability 0 (the paper's value)
     spatial_prior: true   # fused score: learned logit - beta * (distance / h)^2, beta learned
-    fruit_summary: true   # rows also carry size, point count and chromaticity of both fruit (README)
+    fruit_summary: true   # rows also carry size, point count and chromaticity of both fruit (docs/reid.md)
     summary_prior: true   # fused score: - sum_k w_k min((change_k - mu_k)^2, cap_k), fitted on the training pair
   train:
     steps: 200            # AdamW steps (the CPU preset: minutes on 2 cores)
@@ -51,11 +51,11 @@ reid:
     cosine_decay: true    # lr falls along a cosine to 0 by the last step
     weight_decay: 0.01
     injective_weight: 0.08  # lambda_inj of L_row + L_col
-    no_match_weight: 0.5    # CE weight of "no match" targets (null = 1; 0.5 won on validation, README)
+    no_match_weight: 0.5    # CE weight of "no match" targets (null = 1; 0.5 won on validation, docs/experiments.md)
     val_fraction: 0.2       # spatial split along the row: last 20 % validate
     window_fruit: 64        # current fruit per step (a window along the row)
     eval_every: 10          # steps between validation mF1 checks (best one is kept)
-    self_pairs: 0.5         # share of steps on a self-pair (a scan against itself, moved/grown as observed; README)
+    self_pairs: 0.5         # share of steps on a self-pair (a scan against itself, moved/grown as observed; docs/reid.md)
   augment:
     rotation_deg: 30.0      # per-axis U(-30, 30) rotation of each support about its centre
     xyz_jitter: 0.001       # (m) per-point noise
@@ -66,7 +66,7 @@ reid:
     dropout_previous: 0.15  # per step, a rate in U(0, this) of previous fruit is dropped (queries become new)
     dropout_current: 0.75   # ... and of current fruit (their previous fruit stay unmatched, as if picked)
 
-# Re-identification baselines (README, "Re-identification"): nearest neighbour, Riccardi et al.
+# Re-identification baselines (docs/reid.md): nearest neighbour, Riccardi et al.
 baselines:
   nn:
     trials: 60            # Optuna trials for epsilon on the training pair(s); the study is reused
@@ -80,14 +80,14 @@ baselines:
     gate: 0.10            # (m) largest centre distance a match may span
     tie_weight: 0.001     # cost per gate of centre distance: equal descriptors go to the closest
 
-# Re-identification evaluation (README, "Re-identification"): what is scored, and how.
+# Re-identification evaluation (docs/reid.md): what is scored, and how.
 reid_eval:
   methods: [nn, riccardi, attention]  # matchers scored (attention: the learned matcher, rules/learned_reid.smk)
   instances: [ground_truth, minkpanoptic, classical]  # current-side fruit: ground_truth and/or segmenters (minkpanoptic, classical)
   levels: [0.05, 0.10, 0.15, 0.20, 0.25, 0.30]  # IoU thresholds tying predictions to ground truth
   iou_mode: points              # points (exact, per-point labels) | sphere (the reference code's balls)
 
-# Fruit instance segmentation (README, "Segmentation"): a sparse U-Net with semantic and
+# Fruit instance segmentation (docs/segmentation.md): a sparse U-Net with semantic and
 # offset heads, mean shift on the shifted points, whole rows in stitched tiles.
 segment:
   preset: cpu               # cpu (2 CPU cores, a few minutes) | paper (the paper's settings, GPU) | tiny (tests)
@@ -144,7 +144,7 @@ segment:
         min_cluster_points: 5           # the reference's MIN_CLUSTER
     tiny:                               # for workflow tests: seconds, not a useful model
       model: {voxel_size: 0.01, channels: [8, 8, 8, 8, 8, 8, 8, 8, 8], offset_channels: [8], offset_hidden: 8}
-      train: {epochs: 1, steps_per_epoch: 2, batch_size: 1, val_every: 1}
+      train: {epochs: 1, steps_per_epoch: 2, batch_size: 1, lr: 0.002, val_every: 1}
       infer: {bandwidth_grid: [0.01, 0.02]}
   classical:                # the baseline: colour/geometry rules + DBSCAN, tuned on val by Optuna
     voxel_size: 0.004       # (m) features and clustering run on voxels
@@ -161,16 +161,18 @@ growth:
   gap_distance: 0.03      # metres a re-found fruit may lie from its track's last centre
   tracking_tau: 0.5       # point IoU tying a predicted fruit to a GT fruit when scoring tracks
 
-# The figures of `snakemake --report results/report.html` (README, "Report").
+# The figures of `snakemake --report results/report.html` (docs/report.md).
 report:
   protocol: reference       # re-identification protocol of the radar (reference | strict)
   protocols: [reference, strict]  # one panel each in the mF1-by-level plot
+  match_methods: null       # methods with match pictures; null = reid_eval.methods
+  match_instances: null     # instance sources with match pictures; null = reid_eval.instances
   growth_tracks: 12         # tracks drawn in the growth curves (a seeded sample, longest first)
   section_start: null       # (m) x where the match pictures' row section starts; null = the row's start
   section_length: 1.0       # (m) length of that section; 0 = the whole row
   match_level: 0.10         # IoU tying predicted fruit to ground truth in the match pictures
   max_points: 150000        # scan points drawn at most under a match picture
 
-# Cluster runs (README, "Running on a cluster"): GPUs the training rules ask for.
+# Cluster runs (docs/cluster.md): GPUs the training rules ask for.
 cluster:
   training_gpus: 0        # e.g. 1 on a SLURM cluster with GPU nodes (resource `gpu`)

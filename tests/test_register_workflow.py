@@ -87,4 +87,7 @@ def test_unknown_reference_mode_stops_the_workflow(tmp_path):
     directory = workdir(tmp_path, reference="best")
     proc = run_snakemake(directory, "--dry-run", "results/points/w1.parquet", check=False)
     assert proc.returncode != 0
-    assert "config registration.reference: 'best' is not 'first' or 'previous'" in proc.stdout + proc.stderr
+    output = proc.stdout + proc.stderr
+    assert (
+        "'best' is not one of ['first', 'previous']" in output and "['registration']['reference']" in output
+    )

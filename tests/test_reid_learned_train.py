@@ -221,24 +221,10 @@ def test_cli_train_describe_match(tmp_path):
         paths[name] = (str(tmp_path / f"{name}.points.parquet"), str(tmp_path / f"{name}.fruits.parquet"))
     model = str(tmp_path / "matcher.pt")
     small = [
-        "--support-radius",
-        "0.04",
-        "--support-voxel-size",
-        "0.003",
-        "--support-max-points",
-        "128",
-        "--matcher-model-dim",
-        "32",
-        "--matcher-ff-dim",
-        "32",
-        "--matcher-heads",
-        "4",
-        "--train-steps",
-        "3",
-        "--train-eval-every",
-        "3",
-        "--train-window-fruit",
-        "16",
+        "--settings",
+        '{"reid": {"support": {"radius": 0.04, "voxel_size": 0.003, "max_points": 128},'
+        ' "matcher": {"model_dim": 32, "ff_dim": 32, "heads": 4},'
+        ' "train": {"steps": 3, "eval_every": 3, "window_fruit": 16}}}',
     ]
     assert (
         main(

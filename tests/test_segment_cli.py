@@ -37,9 +37,8 @@ def rows(tmp_path_factory):
 
 def test_train_infer_baseline_evaluate_report(rows):
     folder, p = rows
-    settings = json.dumps(
-        {**TINY, "train": {**TINY["train"], "epochs": 2, "steps_per_epoch": 2, "val_every": 1}}
-    )
+    preset = {**TINY, "train": {**TINY["train"], "epochs": 2, "steps_per_epoch": 2, "val_every": 1}}
+    settings = json.dumps({"segment": {"preset": "test", "presets": {"test": preset}}})
     model, bw = folder / "segmenter.pt", folder / "bandwidth.csv"
     assert (
         main(
@@ -75,7 +74,7 @@ def test_train_infer_baseline_evaluate_report(rows):
                         "--val",
                         str(p["val"]),
                         "--settings",
-                        json.dumps({"n_trials": 4}),
+                        json.dumps({"segment": {"classical": {"n_trials": 4}}}),
                         "--out",
                         str(cls),
                         "--trials",
@@ -193,13 +192,13 @@ def test_bad_inputs_give_one_line_and_no_output(rows, capsys):
                 "--train",
                 str(p["train"]),
                 "--settings",
-                '{"model": {"voxel": 1}}',
+                '{"segment": {"presets": {"cpu": {"model": {"voxel": 1}}}}}',
                 "--out",
                 str(out),
                 "--bandwidth-table",
                 str(out),
             ],
-            "unknown key(s) voxel",
+            "segment.presets.cpu.model: Additional properties are not allowed ('voxel' was unexpected)",
         ),
     ]
     for argv, message in cases:
@@ -215,8 +214,10 @@ def test_config_presets_build_and_paper_preset_is_the_reference():
     import yaml
 
     from fruitpipe.segment.settings import classical_config, segment_config, select_preset
+    from fruitpipe.settings import resolve
 
-    section = yaml.safe_load((Path(__file__).parents[1] / "config" / "config.yaml").read_text())["segment"]
+    config = yaml.safe_load((Path(__file__).parents[1] / "config" / "config.yaml").read_text())
+    section = resolve(config)["segment"]
     assert select_preset(section)[0] == "cpu"
     built = {name: segment_config(values) for name, values in section["presets"].items()}
     paper = built["paper"]

@@ -27,18 +27,20 @@ from scipy.spatial import cKDTree
 
 from fruitpipe.assign import NO_MATCH, hungarian_pairs
 from fruitpipe.io.matches import matches_from_choice
+from fruitpipe.settings import from_schema
 
 
 @dataclass(frozen=True)
+@from_schema("baselines.riccardi")
 class RiccardiParams:
     """Descriptor and matching parameters (config section ``baselines.riccardi``)."""
 
-    radius: float = 0.25  # m, neighbourhood counted in the descriptor
-    n_azimuth: int = 8  # azimuth slices
-    n_elevation: int = 4  # elevation bands of equal solid angle
-    n_shells: int = 2  # radial shells (1 = angular sectors only)
-    gate: float = 0.10  # m, largest centre distance a match may span
-    tie_weight: float = 1e-3  # cost per gate of centre distance, breaks descriptor ties
+    radius: float  # m, neighbourhood counted in the descriptor
+    n_azimuth: int  # azimuth slices
+    n_elevation: int  # elevation bands of equal solid angle
+    n_shells: int  # radial shells (1 = angular sectors only)
+    gate: float  # m, largest centre distance a match may span
+    tie_weight: float  # cost per gate of centre distance, breaks descriptor ties
 
     def __post_init__(self) -> None:
         for name in ("radius", "gate"):

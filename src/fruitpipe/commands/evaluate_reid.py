@@ -17,6 +17,8 @@ if TYPE_CHECKING:
 
     from fruitpipe.metrics.association import IouPairs
 
+from fruitpipe.settings import add_settings_argument
+
 NAME = "evaluate-reid"
 HELP = "score one session pair's matches at one level (GT or an IoU threshold)"
 
@@ -42,12 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--predicted-instances", help="current session's per-point predictions (iou-mode points)"
     )
-    parser.add_argument(
-        "--iou-mode",
-        choices=("points", "sphere"),
-        default="points",
-        help="IoU of a predicted and a ground-truth fruit (default points)",
-    )
+    add_settings_argument(parser, "reid_eval.iou_mode (IoU of a predicted and a ground-truth fruit)")
     parser.add_argument("--out", required=True, help="CSV to write")
 
 
@@ -75,7 +72,9 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.io.matches import read_matches
     from fruitpipe.log import log
     from fruitpipe.metrics.reid import evaluate_ground_truth, evaluate_predicted
+    from fruitpipe.settings import read_settings
 
+    args.iou_mode = read_settings(args.settings, "evaluate-reid")["reid_eval"]["iou_mode"]
     tau = parse_level(args.level)
     previous = read_fruits(args.previous_fruits)
     current_gt = read_fruits(args.current_fruits)

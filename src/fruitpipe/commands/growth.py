@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from fruitpipe.settings import add_settings_argument
+
 NAME = "growth"
 HELP = "chain per-pair matches into tracks and write fruits.csv, weekly.csv, observations.csv"
 
@@ -28,13 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--instances-name", required=True, help="instances source (ground_truth or a segmenter)"
     )
-    parser.add_argument("--max-gap", type=int, default=1, help="sessions a fruit may be missed (default 1)")
-    parser.add_argument(
-        "--gap-distance",
-        type=float,
-        default=0.03,
-        help="metres a re-found fruit may lie from its track's last centre (default 0.03)",
-    )
+    add_settings_argument(parser, "growth (max_gap, gap_distance)")
     parser.add_argument("--out-dir", type=Path, required=True)
 
 
@@ -43,7 +39,10 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.growth.season import SessionFiles, write_growth
     from fruitpipe.growth.tracks import GapRule
     from fruitpipe.log import timed
+    from fruitpipe.settings import build, read_settings
 
+    growth = read_settings(args.settings, "growth")["growth"]
+    rule = build(GapRule, {key: growth[key] for key in ("max_gap", "gap_distance")}, "growth")
     n = len(args.session)
     instances = args.instances or [None] * n
     for name, values in (
@@ -72,7 +71,5 @@ def run(args: argparse.Namespace) -> int:
         for i in range(n)
     ]
     with timed(f"growth tables for {n} sessions"):
-        write_growth(
-            files, args.out_dir, args.method, args.instances_name, GapRule(args.max_gap, args.gap_distance)
-        )
+        write_growth(files, args.out_dir, args.method, args.instances_name, rule)
     return 0

@@ -4,7 +4,7 @@ Figures: ``reid-radar``, ``reid-levels`` (from results/reid_metrics.csv), ``segm
 (results/segmentation_metrics.csv), ``growth`` and ``weekly`` (results/growth/*.csv),
 ``matches`` (a top-down picture of one session pair's decisions) and ``table`` (any
 metrics CSV as an HTML page). Each writes one file atomically; an empty input gives a
-figure saying so.
+figure saying so. A figure's knobs come as ``--settings`` (config layout, see FIGURE_SETTINGS).
 """
 
 from __future__ import annotations
@@ -17,6 +17,8 @@ if TYPE_CHECKING:
     import pandas as pd
 from pathlib import Path
 
+from fruitpipe.settings import add_settings_argument
+
 NAME = "plot"
 HELP = "draw the report's figures (PNG) and metrics tables (HTML)"
 
@@ -26,13 +28,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     radar = figures.add_parser("reid-radar", help="radar of F1p / F1n / mF1 per level and method")
     radar.add_argument("--metrics", type=Path, required=True, help="results/reid_metrics.csv")
-    radar.add_argument("--protocol", default="reference", help="scoring protocol drawn (default reference)")
+    add_settings_argument(radar, "report.protocol")
     radar.add_argument("--out", type=Path, required=True, help="PNG to write")
     radar.set_defaults(draw=_reid_radar)
 
     levels = figures.add_parser("reid-levels", help="mF1 against the IoU level per method and instances")
     levels.add_argument("--metrics", type=Path, required=True, help="results/reid_metrics.csv")
-    levels.add_argument("--protocols", nargs="+", default=["reference", "strict"], help="one panel each")
+    add_settings_argument(levels, "report.protocols")
     levels.add_argument("--score", choices=("F1p", "F1n", "mF1"), default="mF1")
     levels.add_argument("--out", type=Path, required=True, help="PNG to write")
     levels.set_defaults(draw=_reid_levels)
@@ -47,7 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     growth = figures.add_parser("growth", help="radius and ripeness curves of a seeded sample of tracks")
     growth.add_argument("--fruits", type=Path, required=True, help="results/growth/fruits.csv")
-    growth.add_argument("--tracks", type=int, default=12, help="tracks drawn (default 12)")
+    add_settings_argument(growth, "report.growth_tracks")
     growth.add_argument("--seed", type=int, default=0, help="seed of the sample")
     growth.add_argument("--out", type=Path, required=True, help="PNG to write")
     growth.set_defaults(draw=_growth)
@@ -74,17 +76,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--gt-fruits", type=Path, help="current session's ground-truth fruit (predicted instances)"
     )
     matches.add_argument("--predicted-instances", type=Path, help="per-point predictions (iou-mode points)")
-    matches.add_argument("--iou-mode", choices=("points", "sphere"), default="points")
-    matches.add_argument(
-        "--level", type=float, default=0.10, help="IoU tying predicted fruit to ground truth"
+    add_settings_argument(
+        matches,
+        "report (match_level, section_start, section_length, max_points) and reid_eval.iou_mode",
     )
-    matches.add_argument(
-        "--section-start", type=float, help="x (m) where the drawn section starts (default: row start)"
-    )
-    matches.add_argument(
-        "--section-length", type=float, default=1.0, help="section length (m); 0 = whole row"
-    )
-    matches.add_argument("--max-points", type=int, default=150_000, help="scan points drawn at most")
     matches.add_argument("--out", type=Path, required=True, help="PNG to write")
     matches.set_defaults(draw=_matches)
 
@@ -97,9 +92,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     table.set_defaults(draw=_table)
 
 
+# The figures' knobs: the attribute a draw function reads <- (config section, key, type).
+FIGURE_SETTINGS = {
+    "reid-radar": {"protocol": ("report", "protocol", str)},
+    "reid-levels": {"protocols": ("report", "protocols", list)},
+    "growth": {"tracks": ("report", "growth_tracks", int)},
+    "matches": {
+        "iou_mode": ("reid_eval", "iou_mode", str),
+        "level": ("report", "match_level", float),
+        "section_start": ("report", "section_start", float),
+        "section_length": ("report", "section_length", float),
+        "max_points": ("report", "max_points", int),
+    },
+}
+
+
 def run(args: argparse.Namespace) -> int:
     from fruitpipe.log import timed
+    from fruitpipe.settings import read_settings
 
+    if args.figure in FIGURE_SETTINGS:
+        settings = read_settings(args.settings, f"plot {args.figure}")
+        for name, (section, key, kind) in FIGURE_SETTINGS[args.figure].items():
+            value = settings[section][key]
+            setattr(args, name, None if value is None else kind(value))
     with timed(f"plot {args.figure} -> {args.out}"):
         args.draw(args)
     return 0

@@ -5,7 +5,8 @@
 (ground-truth fruit), split 80/20 along the row, and keeps the best validation mF1.
 ``fruitpipe reid match --model MODEL --previous DESC --current DESC --out MATCHES``
 links the current session's fruit to the previous session's (method ``attention``).
-Every hyper-parameter is a flag (defaults: README, section reid, "Learned matcher").
+The hyper-parameters come as ``--settings`` (config layout, section ``reid``: support,
+matcher, train, augment); missing ones take the config schema's defaults.
 """
 
 from __future__ import annotations
@@ -13,23 +14,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
+from fruitpipe.settings import add_settings_argument
+
 NAME = "reid"
 HELP = "learned re-identification: 'reid train' trains the matcher, 'reid match' links a session pair"
-
-
-def _settings_classes():
-    """Settings group -> dataclass; every field becomes the flag --GROUP-FIELD."""
-    from fruitpipe.reid.settings import Augmentation, MatcherConfig, SupportConfig, TrainConfig
-
-    return {"support": SupportConfig, "matcher": MatcherConfig, "train": TrainConfig, "augment": Augmentation}
-
-
-def _flag_type(default):
-    if isinstance(default, bool):
-        return lambda text: {"true": True, "false": False}[text.lower()]
-    if isinstance(default, int):
-        return int
-    return float
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -51,22 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     train.add_argument("--out", required=True, help="model file to write (results/models/matcher.pt)")
     train.add_argument("--summary", help="JSON file with the validation figures of the run")
     train.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
-    for group, cls in _settings_classes().items():
-        options = train.add_argument_group(f"{group} settings")
-        for f in dataclasses.fields(cls):
-            if f.name == "augment":
-                continue
-            default = f.default if f.default is not dataclasses.MISSING else None
-            flag = f"--{group}-{f.name.replace('_', '-')}"
-            kind = float if f.name == "no_match_weight" else _flag_type(default)
-            options.add_argument(
-                flag,
-                dest=f"{group}__{f.name}",
-                type=kind,
-                default=None,
-                metavar="VALUE",
-                help=f"(default {default})",
-            )
+    add_settings_argument(train, "reid (support, matcher, train, augment)")
+    train.add_argument("--train-seed", type=int, default=0, help="seed of the training (default 0)")
 
     match = sub.add_parser("match", help="match a session to the previous one with the trained matcher")
     match.add_argument("--model", required=True, help="trained model (results/models/matcher.pt)")
@@ -88,17 +62,15 @@ def run(args: argparse.Namespace) -> int:
 
 def _settings(args: argparse.Namespace):
     from fruitpipe.errors import FruitpipeError
+    from fruitpipe.reid.settings import Augmentation, MatcherConfig, SupportConfig, TrainConfig
+    from fruitpipe.settings import build, read_settings
 
-    built = {}
-    for group, cls in _settings_classes().items():
-        given = {
-            f.name: getattr(args, f"{group}__{f.name}")
-            for f in dataclasses.fields(cls)
-            if f.name != "augment" and getattr(args, f"{group}__{f.name}", None) is not None
-        }
-        built[group] = cls(**given)
-    train = dataclasses.replace(built["train"], augment=built["augment"])
-    support, matcher = built["support"], built["matcher"]
+    section = read_settings(args.settings, "reid train")["reid"]
+    support = build(SupportConfig, section["support"], "reid.support")
+    matcher = build(MatcherConfig, section["matcher"], "reid.matcher")
+    augment = build(Augmentation, section["augment"], "reid.augment")
+    train = build(TrainConfig, {**section["train"], "seed": args.train_seed}, "reid.train")
+    train = dataclasses.replace(train, augment=augment)
     if support.radius <= 0 or support.voxel_size <= 0 or support.max_points < 1:
         raise FruitpipeError("support radius and voxel size must be > 0 and max points >= 1")
     if matcher.match_radius <= 0 or matcher.model_dim % matcher.heads:

@@ -14,15 +14,18 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from fruitpipe.settings import from_schema, section_defaults
+
 TRACK_COLUMNS = ["track_id", "session", "fruit_id", "probability"]
 
 
 @dataclass(frozen=True)
+@from_schema(lambda: {k: section_defaults("growth")[k] for k in ("max_gap", "gap_distance")})
 class GapRule:
     """How long and how far a lost track may be bridged."""
 
-    max_gap: int = 1  # sessions a fruit may be missed and still keep its track
-    gap_distance: float = 0.03  # metres between the last and the new centre
+    max_gap: int  # sessions a fruit may be missed and still keep its track
+    gap_distance: float  # metres between the last and the new centre
 
 
 def chain_tracks(

@@ -17,17 +17,19 @@ import numpy as np
 
 from fruitpipe.geometry.tiles import row_axis
 from fruitpipe.io.points import PointTable
+from fruitpipe.settings import from_schema, preset_defaults
 
 
 @dataclass
+@from_schema(lambda: preset_defaults("train")["augment"])
 class Augmentation:
     """Augmentation knobs (paper: yaw, x/y flips, x/y scale in [0.97, 1.03], jitter)."""
 
-    yaw: bool = True
-    flip: bool = True
-    scale: tuple[float, float] = (0.97, 1.03)
-    jitter_sigma: float = 0.0005  # metres
-    jitter_clip: float = 0.002
+    yaw: bool
+    flip: bool
+    scale: tuple[float, float]
+    jitter_sigma: float  # metres
+    jitter_clip: float
 
 
 @dataclass

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
+from fruitpipe.settings import from_schema, preset_defaults
+
 
 def lovasz_grad(gt_sorted: torch.Tensor) -> torch.Tensor:
     """Gradient of the Lovász extension of the Jaccard loss w.r.t. sorted errors."""
@@ -46,12 +48,13 @@ def lovasz_softmax(probs: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
 
 
 @dataclass
+@from_schema(lambda: preset_defaults("train")["loss"])
 class LossWeights:
     """The three terms' weights (paper 2 / 10 / 10; the reference code used 6 for Lovász)."""
 
-    ce: float = 2.0
-    lovasz: float = 10.0
-    offset: float = 10.0
+    ce: float
+    lovasz: float
+    offset: float
 
 
 def segmentation_loss(

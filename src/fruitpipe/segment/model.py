@@ -8,11 +8,12 @@ their own offsets).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import torch
 from torch import nn
 
+from fruitpipe.settings import from_schema, preset_defaults
 from fruitpipe.sparse import SparseTensor, cat, devoxelize, voxelize
 from fruitpipe.sparse import nn as spnn
 
@@ -20,14 +21,15 @@ IN_CHANNELS = 6  # r, g, b, x, y, z
 
 
 @dataclass
+@from_schema(lambda: preset_defaults("model"))
 class ModelConfig:
     """Architecture knobs; the reference is ``channels=[32, 32, 64, 128, 256, 256, 128, 96, 96]``
     at 0.5 mm voxels."""
 
-    voxel_size: float = 0.004
-    channels: list[int] = field(default_factory=lambda: [32, 32, 64, 128, 256, 256, 128, 96, 96])
-    offset_channels: list[int] = field(default_factory=lambda: [96, 64, 32])
-    offset_hidden: int = 32
+    voxel_size: float
+    channels: list[int]
+    offset_channels: list[int]
+    offset_hidden: int
 
     def __post_init__(self) -> None:
         if len(self.channels) != 9:

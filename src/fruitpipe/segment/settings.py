@@ -1,14 +1,14 @@
 """The ``segment`` section of the config as typed settings, with presets and a one-line error
-for any unknown or mistyped key.
+for any unknown or mistyped key; the defaults are the config schema's (a preset's are the
+``cpu`` preset's values).
 
-Layout: ``segment.preset`` names one of ``segment.presets`` (``cpu``, the default, and
-``paper``); a preset has ``model``, ``train`` and ``infer`` blocks. ``segment.classical``
+Layout: ``segment.preset`` names one of ``segment.presets`` (``cpu``, the default, ``paper``
+and ``tiny``); a preset has ``model``, ``train`` and ``infer`` blocks. ``segment.classical``
 configures the baseline and ``segment.evaluate`` the metric.
 """
 
 from __future__ import annotations
 
-import json
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
@@ -17,36 +17,39 @@ from fruitpipe.errors import FruitpipeError
 from fruitpipe.segment.data import Augmentation
 from fruitpipe.segment.loss import LossWeights
 from fruitpipe.segment.model import ModelConfig
+from fruitpipe.settings import from_schema, preset_defaults
 
 
 @dataclass
+@from_schema(lambda: preset_defaults("train"))
 class TrainConfig:
     """Optimisation: AdamW, lr0 · decay^epoch, gradient clipping, checkpoint by val fruit PQ."""
 
-    epochs: int = 20
-    steps_per_epoch: int = 10
-    batch_size: int = 2
-    lr: float = 0.002
-    lr_decay: float = 0.97
-    weight_decay: float = 0.0001
-    grad_clip: float = 1.0
-    crop_width: float = 0.3
-    val_every: int = 2  # epochs between validations (the last epoch is always validated)
+    epochs: int
+    steps_per_epoch: int
+    batch_size: int
+    lr: float
+    lr_decay: float
+    weight_decay: float
+    grad_clip: float
+    crop_width: float
+    val_every: int  # epochs between validations (the last epoch is always validated)
     seed: int = 0
     loss: LossWeights = field(default_factory=LossWeights)
     augment: Augmentation = field(default_factory=Augmentation)
 
 
 @dataclass
+@from_schema(lambda: preset_defaults("infer"))
 class InferConfig:
     """Full-row inference: tiles, stitching and mean shift."""
 
-    tile_width: float = 0.3
-    tile_overlap: float = 0.1
-    seam_margin: float = 0.004  # an instance this close to a tile's cut edge is left to the neighbour
-    bandwidth: float = 0.015  # mean-shift bandwidth before tuning (training replaces it)
-    bandwidth_grid: list[float] = field(default_factory=lambda: [0.005, 0.0075, 0.01, 0.015, 0.02, 0.03])
-    min_cluster_points: int = 10
+    tile_width: float
+    tile_overlap: float
+    seam_margin: float  # an instance this close to a tile's cut edge is left to the neighbour
+    bandwidth: float  # mean-shift bandwidth before tuning (training replaces it)
+    bandwidth_grid: list[float]
+    min_cluster_points: int
 
     def __post_init__(self) -> None:
         if not 0 <= self.tile_overlap < self.tile_width:
@@ -68,12 +71,13 @@ class SegmentConfig:
 
 
 @dataclass
+@from_schema("segment.classical")
 class ClassicalConfig:
     """The baseline's fixed knobs (its thresholds are tuned by Optuna)."""
 
-    voxel_size: float = 0.003
-    neighbours: int = 24
-    n_trials: int = 60
+    voxel_size: float
+    neighbours: int
+    n_trials: int
 
 
 def build_settings(cls: type, values: Mapping[str, Any] | None, where: str) -> Any:
@@ -104,9 +108,8 @@ def segment_config(values: Mapping[str, Any] | None, where: str = "segment") -> 
 
 
 def select_preset(section: Mapping[str, Any]) -> tuple[str, Mapping[str, Any]]:
-    """``(name, mapping)`` of the preset the section selects."""
-    name = section.get("preset", "cpu")
-    presets = section.get("presets", {})
+    """``(name, mapping)`` of the preset a resolved ``segment`` section selects."""
+    name, presets = section["preset"], section["presets"]
     if name not in presets:
         raise FruitpipeError(f"segment.preset: unknown preset {name!r} (have: {', '.join(presets)})")
     return name, presets[name]
@@ -115,17 +118,6 @@ def select_preset(section: Mapping[str, Any]) -> tuple[str, Mapping[str, Any]]:
 def classical_config(values: Mapping[str, Any] | None) -> ClassicalConfig:
     """The ``segment.classical`` mapping as :class:`ClassicalConfig`."""
     return build_settings(ClassicalConfig, values, "segment.classical")
-
-
-def parse_settings(text: str, what: str) -> Mapping[str, Any]:
-    """Decode a ``--settings`` JSON string (what Snakemake passes as a param)."""
-    try:
-        value = json.loads(text) if text else {}
-    except json.JSONDecodeError as exc:
-        raise FruitpipeError(f"{what}: --settings is not valid JSON ({exc})") from exc
-    if not isinstance(value, dict):
-        raise FruitpipeError(f"{what}: --settings must be a JSON object")
-    return value
 
 
 def to_dict(cfg: Any) -> dict[str, Any]:

@@ -19,7 +19,7 @@ from fruitpipe.errors import FruitpipeError
 
 @dataclass(frozen=True)
 class SynthParams:
-    """Parameters of the row, its week-to-week evolution and the scanner (see README, synth)."""
+    """Parameters of the row, its week-to-week evolution and the scanner (see docs/synth.md)."""
 
     # --- season -----------------------------------------------------------------------
     n_sessions: int = 4

@@ -1,0 +1,140 @@
+"""One source of every default: the config schema. config/config.yaml spells the schema's
+defaults out, the settings dataclasses take theirs from it, a step run by hand fills what
+its ``--settings`` leaves out from it, and a mistyped key stops the workflow at parse time."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+from conftest import run_snakemake, write_config
+
+from fruitpipe.baselines.riccardi import RiccardiParams
+from fruitpipe.cli import main
+from fruitpipe.errors import FruitpipeError
+from fruitpipe.growth.tracks import GapRule
+from fruitpipe.reid import settings as reid_settings
+from fruitpipe.segment.settings import ClassicalConfig, SegmentConfig
+from fruitpipe.settings import build, read_settings, resolve, section_defaults
+
+CONFIG = Path(__file__).parents[1] / "config" / "config.yaml"
+
+
+def config_yaml() -> dict:
+    return yaml.safe_load(CONFIG.read_text())
+
+
+def test_config_yaml_is_valid_and_complete():
+    config = config_yaml()
+    resolved = resolve(config)
+    for mapping in (config, resolved):  # the tiny preset gives only what differs from the defaults
+        mapping["segment"]["presets"].pop("tiny")
+    assert resolved == config  # every key is known and given: nothing is filled in
+
+
+def test_config_yaml_values_are_the_schema_defaults():
+    config, defaults = config_yaml(), resolve({})
+    for section in defaults:
+        if section != "segment":
+            assert config[section] == defaults[section], section
+    segment = dict(config["segment"])
+    presets = segment.pop("presets")
+    assert presets["cpu"] == resolve({"segment": {"presets": {"cpu": {}}}})["segment"]["presets"]["cpu"]
+    assert segment == {key: value for key, value in defaults["segment"].items() if key != "presets"}
+
+
+@pytest.mark.parametrize(
+    ("cls", "section"),
+    [
+        (reid_settings.SupportConfig, "reid.support"),
+        (reid_settings.MatcherConfig, "reid.matcher"),
+        (reid_settings.Augmentation, "reid.augment"),
+        (RiccardiParams, "baselines.riccardi"),
+        (ClassicalConfig, "segment.classical"),
+    ],
+)
+def test_dataclass_defaults_are_the_schema_defaults(cls, section):
+    assert dataclasses.asdict(cls()) == section_defaults(section)
+
+
+def test_nested_and_partial_dataclass_defaults_are_the_schema_defaults():
+    train = dataclasses.asdict(reid_settings.TrainConfig())
+    assert {k: train[k] for k in section_defaults("reid.train")} == section_defaults("reid.train")
+    assert dataclasses.asdict(GapRule()) == {
+        k: section_defaults("growth")[k] for k in ("max_gap", "gap_distance")
+    }
+    preset = resolve({"segment": {"presets": {"p": {}}}})["segment"]["presets"]["p"]
+    built = dataclasses.asdict(SegmentConfig())
+    built["train"].pop("seed")  # set by --seed, not a config key
+    built["train"]["augment"]["scale"] = list(built["train"]["augment"]["scale"])
+    assert built == preset == config_yaml()["segment"]["presets"]["cpu"]
+
+
+def test_partial_settings_get_the_defaults_and_a_file_works_too(tmp_path):
+    given = read_settings('{"baselines": {"riccardi": {"gate": 0.2}}}', "match")
+    assert given["baselines"]["riccardi"] == {**section_defaults("baselines.riccardi"), "gate": 0.2}
+    assert given["reid"] == section_defaults("reid")
+    path = tmp_path / "mine.yaml"
+    path.write_text("growth: {max_gap: 3}\n")
+    assert read_settings(str(path), "growth")["growth"]["max_gap"] == 3
+    assert read_settings(str(CONFIG), "any step") == resolve(config_yaml())
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ('{"reid": {"support": {"radius_m": 1}}}', "reid.support: Additional properties are not allowed"),
+        ('{"baselines": {"riccardi": {"n_shells": 0}}}', "baselines.riccardi.n_shells: 0 is less than"),
+        ('{"growth": {"method": "best"}}', "growth.method: 'best' is not one of"),
+        ('{"segment": {"presets": {"x": {"train": {"epoch": 1}}}}}', "segment.presets.x.train"),
+        ("[1]", "settings must be a mapping"),
+        ("{oops", "--settings is neither a JSON object"),
+    ],
+)
+def test_bad_settings_name_the_key(text, message):
+    with pytest.raises(FruitpipeError) as caught:
+        read_settings(text, "step")
+    assert message in str(caught.value) and "\n" not in str(caught.value)
+
+
+def test_build_casts_integers_of_float_fields():
+    params = build(
+        RiccardiParams, {**section_defaults("baselines.riccardi"), "gate": 1}, "baselines.riccardi"
+    )
+    assert isinstance(params.gate, float) and params.as_dict()["gate"] == 1.0
+    with pytest.raises(FruitpipeError, match="unknown key"):
+        build(RiccardiParams, {"gates": 1}, "baselines.riccardi")
+
+
+def test_a_step_by_hand_refuses_a_mistyped_key(tmp_path, capsys):
+    argv = ["growth", "--session", "a", "--date", "2024-01-01", "--fruits", "f", "--points", "p"]
+    argv += ["--method", "nn", "--instances-name", "ground_truth", "--out-dir", str(tmp_path / "out")]
+    assert main([*argv, "--settings", json.dumps({"growth": {"max_gaps": 2}})]) == 2
+    err = capsys.readouterr().err
+    assert "growth: Additional properties are not allowed ('max_gaps' was unexpected)" in err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    "section",
+    [
+        {"segment": {"presets": {"cpu": {"infer": {"tile_widht": 0.2}}}}},
+        {"reports": {}},
+    ],
+)
+def test_a_config_typo_stops_the_workflow_at_parse_time(tmp_path, tiny_season, section):
+    write_config(tmp_path, tiny_season / "sessions.tsv", **section)
+    proc = run_snakemake(tmp_path, "--dry-run", check=False)
+    assert proc.returncode != 0
+    (typo,) = {key for value in _leaves(section) for key in [value]}
+    assert f"'{typo}' was unexpected" in proc.stdout + proc.stderr
+    assert not (tmp_path / "results").exists()
+
+
+def _leaves(mapping: dict) -> list[str]:
+    """The innermost key of a one-path mapping (the mistyped one)."""
+    key, value = next(iter(mapping.items()))
+    return _leaves(value) if isinstance(value, dict) and value else [key]
