@@ -23,10 +23,10 @@ import torch
 import yaml
 
 from fruitpipe.io.fruits import fruits_from_points
-from fruitpipe.reid.infer import describe, match
-from fruitpipe.reid.model import ReidModel, load_model
-from fruitpipe.reid.settings import MatcherConfig, SupportConfig
-from fruitpipe.reid.summary import fruit_summary
+from fruitpipe.matcher.infer import describe, match
+from fruitpipe.matcher.model import ReidModel, load_model
+from fruitpipe.matcher.settings import NetworkConfig, SupportConfig
+from fruitpipe.matcher.summary import fruit_summary
 from fruitpipe.synth.params import make_params
 from fruitpipe.synth.season import generate_season
 
@@ -49,8 +49,8 @@ def tiled_session(points, copies: int, spacing: float):
 
 
 def default_model() -> ReidModel:
-    cfg = yaml.safe_load((ROOT / "config" / "config.yaml").read_text()).get("reid", {})
-    return ReidModel(SupportConfig(**cfg.get("support", {})), MatcherConfig(**cfg.get("matcher", {})))
+    cfg = yaml.safe_load((ROOT / "config" / "config.yaml").read_text()).get("matcher", {})
+    return ReidModel(SupportConfig(**cfg.get("support", {})), NetworkConfig(**cfg.get("network", {})))
 
 
 def main() -> None:

@@ -14,26 +14,26 @@ synth:
 registration:
   reference: first          # first (session by date: no chain) | previous (the preceding session)
   transform: none           # used when the sheet has no `transform` column: none | icp | a matrix file
-  voxel_size: 0.005         # finest ICP scale (m)
-  coarse_voxel_size: 0.04   # FPFH + RANSAC scale and first ICP scale (m)
-  fruit_clearance: 0.04     # static structure = points at least this far from annotated fruit (m)
+  voxel_size: auto          # finest ICP scale (m); auto: coarse voxel / 8, at least the point spacing
+  coarse_voxel_size: auto   # FPFH + RANSAC scale and first ICP scale (m); auto: thinnest extent / 8
+  fruit_clearance: auto     # static structure = points this far from annotated fruit (m); auto: coarse voxel
   coarse: auto              # auto (RANSAC when ICP alone moves > coarse_voxel_size) | always | never
   method: point_to_plane    # point_to_plane | colored (coloured ICP for the finest scale)
-  max_correspondence: 0.01  # distance for the reported fitness and inlier RMSE (m)
+  max_correspondence: auto  # distance for the reported fitness and inlier RMSE (m); auto: 2 voxels
   min_fitness: 0.8          # a session below this fails
-  max_rmse: 0.006           # (m) a session above this fails; includes the ~0.8 voxel sampling spacing
+  max_rmse: auto            # (m) a session above this fails (includes ~0.8 voxel of sampling); auto: 1.2 voxels
   ransac_iterations: 200000
   ransac_confidence: 0.9999
   icp_iterations: 60
 
 # Learned re-identification (docs/reid.md, "Learned matcher"): support clouds, encoder input,
 # attention matcher and its training on the train/val pairs (seed: the top-level `seed`).
-reid:
+matcher:
   support:
     radius: 0.05          # (m) scan points within this distance of a fruit centre form its support
     voxel_size: 0.002     # (m) voxel of the sparse encoder (chosen by validation mF1, docs/experiments.md)
     max_points: 1024      # seeded random subset of denser supports
-  matcher:
+  network:
     descriptor_dim: 64    # z, the encoder's last channel count
     model_dim: 512        # transformer width d
     ff_dim: 512           # feed-forward width (paper 1024, reference code 512)
@@ -82,7 +82,7 @@ baselines:
 
 # Re-identification evaluation (docs/reid.md): what is scored, and how.
 reid_eval:
-  methods: [nn, riccardi, attention]  # matchers scored (attention: the learned matcher, rules/learned_reid.smk)
+  methods: [nn, riccardi, attention]  # matchers scored (attention: the learned matcher, rules/matcher.smk)
   instances: [ground_truth, minkpanoptic, classical]  # current-side fruit: ground_truth and/or segmenters (minkpanoptic, classical)
   levels: [0.05, 0.10, 0.15, 0.20, 0.25, 0.30]  # IoU thresholds tying predictions to ground truth
   iou_mode: points              # points (exact, per-point labels) | sphere (the reference code's balls)

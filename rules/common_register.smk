@@ -1,27 +1,18 @@
-# Settings and input functions of rules/register.smk (Python only: Snakemake's lint wants
-# rule files free of function definitions). The Snakefile includes it after rules/common.smk.
-
-REGISTRATION = config.get("registration", {})
-REGISTRATION_REFERENCE = REGISTRATION.get("reference", "first")
-if REGISTRATION_REFERENCE not in ("first", "previous"):
-    raise WorkflowError(f"config registration.reference: {REGISTRATION_REFERENCE!r} is not 'first' or 'previous'")
-# Knobs of the estimate, passed to every session's job as `--name value` (same for all).
-REGISTRATION_KNOBS = [
-    "voxel_size", "coarse_voxel_size", "fruit_clearance", "coarse", "method", "max_correspondence",
-    "min_fitness", "max_rmse", "ransac_iterations", "ransac_confidence", "icp_iterations",
-]
+# Input functions of rules/register.smk (Python only: Snakemake's lint wants rule files free
+# of function definitions). The Snakefile includes it after rules/common.smk.
 
 
 def registration_transform(session):
     """The session's transform: the sheet's value, or the config default for an empty cell."""
-    return SESSIONS.loc[session, "transform"] or str(REGISTRATION.get("transform", "none"))
+    return SESSIONS.loc[session, "transform"] or str(config["registration"]["transform"])
 
 
 def registration_reference(session):
     """The session that `icp` registers this one onto; None for the reference itself."""
     if registration_transform(session) != "icp":
         return None
-    reference = SESSIONS.index[0] if REGISTRATION_REFERENCE == "first" else previous_session(session)
+    first = config["registration"]["reference"] == "first"
+    reference = SESSIONS.index[0] if first else previous_session(session)
     return None if reference in (None, session) else reference
 
 
@@ -41,12 +32,6 @@ def registration_args(wildcards):
     if reference is not None:
         args += ["--reference", f"results/points/{reference}.parquet", "--reference-session", reference]
     return " ".join(shlex.quote(arg) for arg in args)
-
-
-def registration_settings():
-    """The estimate's knobs from the config section, as `--name value` options."""
-    return " ".join(f"--{knob.replace('_', '-')} {shlex.quote(str(REGISTRATION[knob]))}"
-                    for knob in REGISTRATION_KNOBS if knob in REGISTRATION)
 
 
 def register_targets():

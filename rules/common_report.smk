@@ -12,7 +12,8 @@ REPORT_TABLES = {  # report name: (source table, title, note)
     "weekly": ("results/growth/weekly.csv", "Fruit per session",
                "Counts, new and disappeared tracks, mean fitted size and ripe fruit per session."),
     "tracking": ("results/metrics/tracking.csv", "Track scores",
-                 "Ground-truth fruit whose whole history is one track, ID switches and fragmentations per method."),
+                 "Per method: ground-truth fruit whose whole history is one track, ID switches and "
+                 "fragmentations, and TrackEval's HOTA, DetA, AssA, LocA, IDF1 (percent) and IDSW."),
 }
 REPORT_TABLE_TRIGGERS = {  # a table is drawn when its stage builds this target
     "reid_metrics": "results/reid_metrics.csv",

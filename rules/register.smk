@@ -21,7 +21,7 @@ rule register:
         "results/benchmarks/register/{session}.tsv"
     params:
         session_args=registration_args,
-        settings=registration_settings(),
+        settings=step_settings("registration"),
         seed=config["seed"],
     threads: 2
     resources:
@@ -29,5 +29,6 @@ rule register:
         mem_mb=lambda wildcards, input: max(2000, int(6 * input.size_mb)),
         runtime=lambda wildcards, input: max(10, int(input.size_mb / 50)),
     shell:
-        "OMP_NUM_THREADS={threads} fruitpipe register {input.points:q} {params.session_args} {params.settings}"
+        "OMP_NUM_THREADS={threads} fruitpipe register {input.points:q} {params.session_args}"
+        " --settings {params.settings:q}"
         " --seed {params.seed} --out-points {output.points:q} --out-json {output.report:q} 2> {log:q}"

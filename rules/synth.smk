@@ -17,13 +17,13 @@ if synth_outputs("scan"):
         benchmark:
             "results/benchmarks/synth/season.tsv"
         params:
-            seed=config["seed"],
-            settings=step_settings("synth.preset", "synth.overrides"),
+            # the seed too: a family member's seed is its name, so the step picks which applies
+            settings=step_settings("seed", "synth"),
             out_dir=lambda wildcards: SYNTH_DIR,
         threads: 1
         resources:
             mem_mb=4000,
             runtime=30,
         shell:
-            "fruitpipe synth --settings {params.settings:q} --seed {params.seed}"
+            "fruitpipe synth --settings {params.settings:q}"
             " --out-dir {params.out_dir:q} 2> {log:q}"

@@ -96,7 +96,7 @@ def test_describe_tracks_the_matcher_code_it_imports_through_inference():
     closure = import_closure(PACKAGE / "cli.py", step_modules()["describe"])
     assert {
         PACKAGE / "assign.py",
-        PACKAGE / "reid" / "infer.py",
+        PACKAGE / "matcher" / "infer.py",
         PACKAGE / "sparse" / "__init__.py",
     } <= closure
     assert PACKAGE / "commands" / "plot.py" not in closure  # other steps are not a job's code

@@ -4,10 +4,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from fruitpipe.growth.season import SessionFiles, write_growth
 from fruitpipe.growth.tables import FRUIT_COLUMNS, WEEKLY_COLUMNS
 from fruitpipe.growth.tracks import GapRule, chain_tracks
 from fruitpipe.growth.traits import fit_sphere, ripeness_index, sphere_volume_cm3
+from fruitpipe.growth.write import SessionFiles, write_growth
 from fruitpipe.io.fruits import fruits_from_points, write_fruits
 from fruitpipe.io.matches import matches_frame, write_matches
 from fruitpipe.io.points import PointTable, write_points

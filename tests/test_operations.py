@@ -28,7 +28,7 @@ from conftest import read_sheet, run_snakemake, write_config
 TARGETS = ["results/reid_metrics.csv"]
 SETTINGS = {
     "reid_eval": {"methods": ["nn", "riccardi", "attention"], "instances": ["ground_truth"]},
-    "reid": {"train": {"steps": 4, "eval_every": 2}},
+    "matcher": {"train": {"steps": 4, "eval_every": 2}},
 }
 # A knob of each training step in TARGETS' graph, the rule that trains with it, and the
 # number of jobs a retraining must re-run, per rule (n = the scored test sessions).
@@ -40,7 +40,7 @@ TRAINING_CHANGES = [
     ),
     # Descriptors of the n test weeks and of the weeks before them (n + 1 in a row of weeks).
     (
-        {"reid": {"train": {"steps": 5}}},
+        {"matcher": {"train": {"steps": 5}}},
         "train_matcher",
         lambda n: {
             "train_matcher": 1,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -78,7 +79,13 @@ def test_matrix_file_none_and_reference_session(season, tmp_path):
     for transform, method in (("none", "identity"), ("icp", "reference")):
         assert register(root, "--transform", transform) == 0
         report = json.loads((root / "out" / "week1.json").read_text())
-        assert report["method"] == method and report["matrix"] == np.eye(4).tolist()
+        assert report == {
+            "session": "week1",
+            "transform": transform,
+            "reference": None,
+            "method": method,
+            "matrix": np.eye(4).tolist(),
+        }  # no estimate, so no scales: the report does not depend on the settings
         np.testing.assert_array_equal(read_points(root / "out" / "week1.parquet").xyz, scanned.xyz)
 
 
@@ -95,8 +102,8 @@ def test_poor_registration_fails_with_figures_and_writes_nothing(season, tmp_pat
             str(root / "week0.parquet"),
             "--session",
             "w1",
-            "--coarse",
-            "never",
+            "--settings",
+            '{"registration": {"coarse": "never"}}',
             "--out-points",
             str(out / "w1.parquet"),
             "--out-json",
@@ -146,10 +153,53 @@ def test_given_translation_only_matrix_moves_points_exactly(season, tmp_path):
     )
 
 
-def test_fixed_scales_on_the_command_line_are_used_and_reported(season):
+def test_fixed_scales_in_the_settings_are_used_and_reported(season, tmp_path):
     root, _ = season
-    args = ["--transform", "icp", "--reference", str(root / "week0.parquet"), "--voxel-size", "0.006"]
-    assert register(root, *args, "--coarse-voxel-size", "auto", "--max-correspondence", "0.012") == 0
+    settings = tmp_path / "settings.yaml"
+    settings.write_text(
+        "registration:\n  voxel_size: 0.006\n  coarse_voxel_size: auto\n  max_correspondence: 0.012\n"
+    )
+    args = ["--transform", "icp", "--reference", str(root / "week0.parquet"), "--settings", str(settings)]
+    assert register(root, *args) == 0
     report = json.loads((root / "out" / "week1.json").read_text())
     assert (report["voxel_size"], report["max_correspondence"]) == (0.006, 0.012)
     assert report["fitness"] >= report["identity_fitness"]
+
+
+def test_the_config_file_itself_is_valid_settings(season):
+    root, _ = season
+    config = Path(__file__).resolve().parents[1] / "config" / "config.yaml"
+    assert register(root, "--transform", "none", "--settings", str(config)) == 0
+
+
+@pytest.mark.parametrize(
+    ("registration", "problem"),
+    [
+        ({"voxel_size": "fine"}, "registration.voxel_size: 'fine' is not valid"),
+        ({"coarse": "sometimes"}, "registration.coarse: 'sometimes' is not one of"),
+        ({"voxel_size": 0.1, "coarse_voxel_size": 0.05}, "need voxel_size <= coarse_voxel_size"),
+        ({"ransac": 5}, "Additional properties are not allowed ('ransac' was unexpected)"),
+    ],
+)
+def test_bad_settings_are_a_one_line_error_and_write_nothing(season, tmp_path, capsys, registration, problem):
+    root, _ = season
+    out = tmp_path / "out"
+    settings = json.dumps({"registration": registration})
+    code = main(
+        [
+            "register",
+            str(root / "week1.parquet"),
+            "--transform",
+            "none",
+            "--settings",
+            settings,
+            "--out-points",
+            str(out / "p.parquet"),
+            "--out-json",
+            str(out / "r.json"),
+        ]
+    )
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("fruitpipe register: error: ") and problem in err[0], err
+    assert not out.exists()

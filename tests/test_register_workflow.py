@@ -7,7 +7,9 @@ through sessions that are themselves estimated.
 
 from __future__ import annotations
 
+import json
 import re
+import shlex
 from pathlib import Path
 
 from conftest import run_snakemake, write_config
@@ -61,7 +63,17 @@ def test_first_session_reference_needs_only_the_first_session(tmp_path):
     assert "results/points/w1.parquet" in jobs["w4"]["input"].split(", ")
     assert "results/ingested/w4.parquet" in jobs["w4"]["input"].split(", ")
     assert "--transform icp" in jobs["w1"]["shell"] and "--reference" not in jobs["w1"]["shell"]
-    assert "--voxel-size 0.01" in jobs["w4"]["shell"] and "--seed 0" in jobs["w4"]["shell"]
+    assert "--seed 0" in jobs["w4"]["shell"]
+    for session in ("w1", "w4"):  # every session's job gets the whole resolved section
+        settings = settings_of(jobs[session]["shell"])["registration"]
+        assert settings["voxel_size"] == 0.01 and settings["reference"] == "first"
+        assert settings["coarse_voxel_size"] == "auto" and settings["min_fitness"] == 0.8
+
+
+def settings_of(shell: str) -> dict:
+    """The --settings mapping of a register job's shell command."""
+    words = shlex.split(shell)
+    return json.loads(words[words.index("--settings") + 1])
 
 
 def test_matrix_file_and_default_none(tmp_path):

@@ -9,10 +9,10 @@ import pytest
 import torch
 
 from fruitpipe.assign import NO_MATCH, greedy_assign
-from fruitpipe.reid.losses import matching_loss
-from fruitpipe.reid.matcher import AttentionMatcher, match_probabilities
-from fruitpipe.reid.posenc import encoding_width, positional_encoding
-from fruitpipe.reid.settings import MatcherConfig
+from fruitpipe.matcher.losses import matching_loss
+from fruitpipe.matcher.network import AttentionMatcher, match_probabilities
+from fruitpipe.matcher.posenc import encoding_width, positional_encoding
+from fruitpipe.matcher.settings import NetworkConfig
 
 SMALL = dict(
     descriptor_dim=8,
@@ -77,7 +77,7 @@ def test_loss_skips_queries_whose_match_is_out_of_reach():
 
 def _matcher(spatial_prior: bool = False, seed: int = 0) -> AttentionMatcher:
     torch.manual_seed(seed)
-    return AttentionMatcher(MatcherConfig(spatial_prior=spatial_prior, **SMALL)).eval()
+    return AttentionMatcher(NetworkConfig(spatial_prior=spatial_prior, **SMALL)).eval()
 
 
 def _scene(seed: int = 1):
@@ -147,8 +147,8 @@ def test_matcher_handles_empty_sides():
 
 
 def test_spatial_prior_starts_from_the_gaussian_of_the_training_motion():
-    from fruitpipe.reid.data import Pair, SessionFruits
-    from fruitpipe.reid.train import motion_variance
+    from fruitpipe.matcher.data import Pair, SessionFruits
+    from fruitpipe.matcher.train import motion_variance
 
     prev = SessionFruits(np.array([1, 2, 3]), np.zeros((3, 3)), [None] * 3)
     cur = SessionFruits(
@@ -158,7 +158,7 @@ def test_spatial_prior_starts_from_the_gaussian_of_the_training_motion():
     variance = motion_variance([Pair(prev, cur)], radius=0.1)
     assert variance == pytest.approx((0.03**2 + 0.04**2) / 2 / 3)
     assert motion_variance([Pair(prev, cur)], radius=0.035) == pytest.approx(0.03**2 / 3)
-    model = AttentionMatcher(MatcherConfig(spatial_prior=True, match_radius=0.1, **SMALL))
+    model = AttentionMatcher(NetworkConfig(spatial_prior=True, match_radius=0.1, **SMALL))
     model.init_prior(variance)
     assert model.prior_beta() == pytest.approx(0.1**2 / (2 * variance), rel=1e-5)
     # The prior shifts each candidate's logit by exactly -beta * (d / h)^2, "no match" not at all.
@@ -178,11 +178,11 @@ def test_spatial_prior_starts_from_the_gaussian_of_the_training_motion():
 
 
 def test_batch_matching_against_an_empty_previous_session_makes_every_fruit_new():
-    from fruitpipe.reid.infer import match
-    from fruitpipe.reid.model import ReidModel
-    from fruitpipe.reid.settings import SupportConfig
+    from fruitpipe.matcher.infer import match
+    from fruitpipe.matcher.model import ReidModel
+    from fruitpipe.matcher.settings import SupportConfig
 
-    model = ReidModel(SupportConfig(), MatcherConfig())
+    model = ReidModel(SupportConfig(), NetworkConfig())
     z = model.matcher.config.descriptor_dim
     choice, probability = match(
         model,
@@ -197,7 +197,7 @@ def test_batch_matching_against_an_empty_previous_session_makes_every_fruit_new(
 
 
 def test_summary_features_on_a_hand_made_fruit():
-    from fruitpipe.reid.summary import relit, summary_features
+    from fruitpipe.matcher.summary import relit, summary_features
 
     # 2 cm radius, 99 points, colour (200, 50, 25): log 2, log 100 / 5, 150/250, 25/75.
     summary = np.array([[0.02, 99.0, 200.0, 50.0, 25.0]], np.float32)
@@ -210,7 +210,7 @@ def test_summary_features_on_a_hand_made_fruit():
 
 def test_fruit_summaries_reach_the_scores_and_are_required():
     torch.manual_seed(0)
-    model = AttentionMatcher(MatcherConfig(**{**SMALL, "fruit_summary": True, "summary_prior": True})).eval()
+    model = AttentionMatcher(NetworkConfig(**{**SMALL, "fruit_summary": True, "summary_prior": True})).eval()
     q_desc, q_xyz, c_desc, c_xyz = _scene()
     with pytest.raises(ValueError, match="fruit summaries"):
         model(q_desc, q_xyz, c_desc, c_xyz)
@@ -225,10 +225,10 @@ def test_fruit_summaries_reach_the_scores_and_are_required():
 
 
 def test_summary_prior_starts_from_the_robust_spread_of_true_changes():
-    from fruitpipe.reid.summary import summary_features
+    from fruitpipe.matcher.summary import summary_features
 
     torch.manual_seed(0)
-    model = AttentionMatcher(MatcherConfig(**{**SMALL, "fruit_summary": True, "summary_prior": True})).eval()
+    model = AttentionMatcher(NetworkConfig(**{**SMALL, "fruit_summary": True, "summary_prior": True})).eval()
     # Five true changes; the fourth fruit's size was misread (5.0), which must not widen the prior.
     changes = torch.tensor(
         [

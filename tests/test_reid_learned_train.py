@@ -11,7 +11,7 @@ from fruitpipe.cli import main
 from fruitpipe.io.fruits import fruits_from_points, write_fruits
 from fruitpipe.io.matches import read_matches
 from fruitpipe.io.points import PointTable, write_points
-from fruitpipe.reid.data import (
+from fruitpipe.matcher.data import (
     MotionModel,
     Pair,
     SessionFruits,
@@ -20,15 +20,15 @@ from fruitpipe.reid.data import (
     self_pair,
     split_along_row,
 )
-from fruitpipe.reid.descriptors import read_descriptors
-from fruitpipe.reid.model import ReidModel
-from fruitpipe.reid.settings import Augmentation, MatcherConfig, SupportConfig, TrainConfig
-from fruitpipe.reid.summary import fruit_summary
-from fruitpipe.reid.support import extract_supports
-from fruitpipe.reid.train import calibrate_no_match, train_model, validation_counts, validation_mf1
+from fruitpipe.matcher.descriptors import read_descriptors
+from fruitpipe.matcher.model import ReidModel
+from fruitpipe.matcher.settings import MatcherAugmentation, MatcherTraining, NetworkConfig, SupportConfig
+from fruitpipe.matcher.summary import fruit_summary
+from fruitpipe.matcher.support import extract_supports
+from fruitpipe.matcher.train import calibrate_no_match, train_model, validation_counts, validation_mf1
 
 SUPPORT = SupportConfig(radius=0.04, voxel_size=0.003, max_points=192)
-MATCHER = MatcherConfig(
+MATCHER = NetworkConfig(
     model_dim=64, ff_dim=64, heads=4, dropout=0.0, spatial_prior=False, summary_prior=False
 )
 
@@ -127,7 +127,7 @@ def test_window_and_augmentation_keep_ids_and_drop_fruit(pair):
     lo, hi = window.current.centres[:, 0].min(), window.current.centres[:, 0].max()
     inside = (pair.previous.centres[:, 0] >= lo - 0.05) & (pair.previous.centres[:, 0] <= hi + 0.05)
     assert len(window.previous) == inside.sum()
-    aug = augment_pair(pair, Augmentation(dropout_previous=0.5, dropout_current=0.0), rng)
+    aug = augment_pair(pair, MatcherAugmentation(dropout_previous=0.5, dropout_current=0.0), rng)
     assert len(aug.current) == len(pair.current) and len(aug.previous) < len(pair.previous)
     assert np.isin(aug.previous.fruit_id, pair.previous.fruit_id).all()
     # Rotation about the centre keeps every point's distance to it (up to the jitter).
@@ -178,7 +178,7 @@ def test_self_pair_moves_grows_and_splits_points_as_observed(pair):
 
 
 def test_short_training_improves_validation_mf1(pair):
-    cfg = TrainConfig(steps=40, eval_every=10, window_fruit=24, seed=0, lr=1e-3)
+    cfg = MatcherTraining(steps=40, eval_every=10, window_fruit=24, seed=0, lr=1e-3)
     model, info = train_model([pair], SUPPORT, MATCHER, cfg)
     assert info["best_val_mF1"] >= info["initial_val_mF1"] + 0.1
     assert info["best_step"] > 0
@@ -222,8 +222,8 @@ def test_cli_train_describe_match(tmp_path):
     model = str(tmp_path / "matcher.pt")
     small = [
         "--settings",
-        '{"reid": {"support": {"radius": 0.04, "voxel_size": 0.003, "max_points": 128},'
-        ' "matcher": {"model_dim": 32, "ff_dim": 32, "heads": 4},'
+        '{"matcher": {"support": {"radius": 0.04, "voxel_size": 0.003, "max_points": 128},'
+        ' "network": {"model_dim": 32, "ff_dim": 32, "heads": 4},'
         ' "train": {"steps": 3, "eval_every": 3, "window_fruit": 16}}}',
     ]
     assert (
@@ -317,7 +317,7 @@ def test_cli_errors_name_the_file(tmp_path, capsys):
 
 def test_descriptor_table_round_trip_and_bad_file(tmp_path):
     from fruitpipe.errors import FruitpipeError
-    from fruitpipe.reid.descriptors import DescriptorTable, write_descriptors
+    from fruitpipe.matcher.descriptors import DescriptorTable, write_descriptors
 
     table = DescriptorTable(
         np.array([3, 7], np.uint32),

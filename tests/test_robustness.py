@@ -34,7 +34,7 @@ from fruitpipe.io.read import read_scan
 TARGETS = ["results/reid_metrics.csv"]
 SETTINGS = {
     "reid_eval": {"methods": ["nn", "riccardi", "attention"], "instances": ["ground_truth", "minkpanoptic"]},
-    "reid": {"train": {"steps": 4, "eval_every": 2}},
+    "matcher": {"train": {"steps": 4, "eval_every": 2}},
     "baselines": {"nn": {"trials": 30}},
 }
 # Jobs to kill mid-way: (rule, text of a log line that shows the job at work, before its

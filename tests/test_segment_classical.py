@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from fruitpipe.geometry.voxelize import downsample, occupied_voxels
+from fruitpipe.geometry.voxel_grid import downsample, occupied_voxels
 from fruitpipe.metrics.panoptic import panoptic_scores
 from fruitpipe.segment.classical import ClassicalParams, segment_classical, tune, voxel_features
 

@@ -7,7 +7,7 @@ import torch
 from fruitpipe.errors import FruitpipeError
 from fruitpipe.io.points import PointTable
 from fruitpipe.segment.data import (
-    Augmentation,
+    SegmenterAugmentation,
     augment,
     crop_indices,
     instance_centres,
@@ -119,7 +119,7 @@ def test_augmented_offsets_point_at_the_augmented_fruit_centre():
     rng = np.random.default_rng(1)
     idx = crop_indices(scene, 0.3, rng)
     assert (scene.instance[idx] > 0).any()
-    xyz, centre = augment(scene.xyz[idx], scene.centre[idx], Augmentation(jitter_sigma=0.0), rng)
+    xyz, centre = augment(scene.xyz[idx], scene.centre[idx], SegmenterAugmentation(jitter_sigma=0.0), rng)
     inst = scene.instance[idx]
     whole = [i for i in np.unique(inst[inst > 0]) if (inst == i).sum() == (scene.instance == i).sum()]
     assert whole
@@ -134,7 +134,9 @@ def test_augmented_offsets_point_at_the_augmented_fruit_centre():
 def test_network_returns_per_point_outputs():
     torch.manual_seed(0)
     net = PanopticNet(segment_config(TINY).model)
-    b = sample_batch([scene_from_points(toy_row())], 2, 0.3, Augmentation(), np.random.default_rng(0))
+    b = sample_batch(
+        [scene_from_points(toy_row())], 2, 0.3, SegmenterAugmentation(), np.random.default_rng(0)
+    )
     logits, offsets = net(torch.from_numpy(b.xyz), torch.from_numpy(b.rgb), torch.from_numpy(b.batch))
     assert logits.shape == (len(b.xyz), 2) and offsets.shape == (len(b.xyz), 3)
     with pytest.raises(ValueError):

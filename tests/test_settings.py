@@ -16,7 +16,7 @@ from fruitpipe.baselines.riccardi import RiccardiParams
 from fruitpipe.cli import main
 from fruitpipe.errors import FruitpipeError
 from fruitpipe.growth.tracks import GapRule
-from fruitpipe.reid import settings as reid_settings
+from fruitpipe.matcher import settings as matcher_settings
 from fruitpipe.segment.settings import ClassicalConfig, SegmentConfig
 from fruitpipe.settings import build, read_settings, resolve, section_defaults
 
@@ -49,9 +49,9 @@ def test_config_yaml_values_are_the_schema_defaults():
 @pytest.mark.parametrize(
     ("cls", "section"),
     [
-        (reid_settings.SupportConfig, "reid.support"),
-        (reid_settings.MatcherConfig, "reid.matcher"),
-        (reid_settings.Augmentation, "reid.augment"),
+        (matcher_settings.SupportConfig, "matcher.support"),
+        (matcher_settings.NetworkConfig, "matcher.network"),
+        (matcher_settings.MatcherAugmentation, "matcher.augment"),
         (RiccardiParams, "baselines.riccardi"),
         (ClassicalConfig, "segment.classical"),
     ],
@@ -61,8 +61,8 @@ def test_dataclass_defaults_are_the_schema_defaults(cls, section):
 
 
 def test_nested_and_partial_dataclass_defaults_are_the_schema_defaults():
-    train = dataclasses.asdict(reid_settings.TrainConfig())
-    assert {k: train[k] for k in section_defaults("reid.train")} == section_defaults("reid.train")
+    train = dataclasses.asdict(matcher_settings.MatcherTraining())
+    assert {k: train[k] for k in section_defaults("matcher.train")} == section_defaults("matcher.train")
     assert dataclasses.asdict(GapRule()) == {
         k: section_defaults("growth")[k] for k in ("max_gap", "gap_distance")
     }
@@ -76,7 +76,7 @@ def test_nested_and_partial_dataclass_defaults_are_the_schema_defaults():
 def test_partial_settings_get_the_defaults_and_a_file_works_too(tmp_path):
     given = read_settings('{"baselines": {"riccardi": {"gate": 0.2}}}', "match")
     assert given["baselines"]["riccardi"] == {**section_defaults("baselines.riccardi"), "gate": 0.2}
-    assert given["reid"] == section_defaults("reid")
+    assert given["matcher"] == section_defaults("matcher")
     path = tmp_path / "mine.yaml"
     path.write_text("growth: {max_gap: 3}\n")
     assert read_settings(str(path), "growth")["growth"]["max_gap"] == 3
@@ -86,7 +86,10 @@ def test_partial_settings_get_the_defaults_and_a_file_works_too(tmp_path):
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ('{"reid": {"support": {"radius_m": 1}}}', "reid.support: Additional properties are not allowed"),
+        (
+            '{"matcher": {"support": {"radius_m": 1}}}',
+            "matcher.support: Additional properties are not allowed",
+        ),
         ('{"baselines": {"riccardi": {"n_shells": 0}}}', "baselines.riccardi.n_shells: 0 is less than"),
         ('{"growth": {"method": "best"}}', "growth.method: 'best' is not one of"),
         ('{"segment": {"presets": {"x": {"train": {"epoch": 1}}}}}', "segment.presets.x.train"),

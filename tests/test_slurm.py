@@ -25,7 +25,7 @@ PROFILE = REPO / "workflow" / "profiles" / "slurm"
 TARGETS = ["results/reid_metrics.csv"]
 SETTINGS = {
     "reid_eval": {"methods": ["nn", "riccardi", "attention"], "instances": ["ground_truth"]},
-    "reid": {"train": {"steps": 4, "eval_every": 2}},
+    "matcher": {"train": {"steps": 4, "eval_every": 2}},
 }
 # No slurmdbd on localhost: job states come from squeue (slurm.conf keeps finished jobs an
 # hour); a short first status check keeps a test-sized run from idling between waves.

@@ -73,7 +73,7 @@ def resolve(values: Mapping[str, Any], what: str = "settings") -> dict[str, Any]
 
 
 def section_defaults(path: str) -> dict[str, Any]:
-    """The defaults of one section, e.g. ``"reid.support"`` (for the settings dataclasses)."""
+    """The defaults of one section, e.g. ``"matcher.support"`` (for the settings dataclasses)."""
     resolved = resolve({})
     for key in path.split("."):
         resolved = resolved[key]

@@ -38,6 +38,18 @@ properties:
         type: string
         minLength: 1
         default: results/demo
+      family_member:
+        description: >
+          A member of the family of seasons (fruitpipe.synth.family): its seed, or `demo`; the
+          parameters are that member's at the preset's size and its seed is its name. null: the
+          preset's own season (seed: the top-level `seed`).
+        type: [string, integer, "null"]
+        default: null
+      family_role:
+        description: >
+          The role the member is drawn for (a member of another role is refused); needs family_member.
+        enum: [train, tune, test, null]
+        default: null
       overrides:
         description: >
           Preset parameters to change (any field of fruitpipe.synth.params.SynthParams, e.g.
@@ -46,15 +58,18 @@ properties:
         default: {}
         propertyNames:
           enum: [n_sessions, start_date, days_between_sessions, roles, formats, row_length, plant_spacing,
-                 gutter_width, gutter_depth, gutter_height, floor_half_width, leaves_per_plant, leaflet_length,
-                 runners_per_plant, flowers_per_truss, fruit_per_metre, trusses_per_plant, fruit_radius,
-                 fruit_elongation, pedicel_length, cluster_pull, growth_per_week, ripening_per_week,
-                 harvest_rates, new_fruit_rate, truss_sway, big_move_probability, big_move, fruit_swing_deg,
-                 fruit_spin_deg, leaf_jitter_deg, leaf_turnover, light_gain, light_tint, ambient,
-                 colour_noise, shadows, angular_step_deg, scanner_offset, scanner_height, scanner_spacing,
-                 scanner_jitter, oversampling, range_noise, range_noise_per_m, grazing_cutoff_deg,
-                 mixed_pixel_fraction, position_error_m, position_error_deg, e57_local_frames,
-                 misalign_translation_m, misalign_rotation_deg]
+                 gutter_width, gutter_depth, gutter_height, floor_half_width, leaves_per_plant,
+                 leaflet_length, leaflet_width_ratio, petiole_length, leaf_elevation_deg, leaf_droop,
+                 leaf_colour, old_leaf_fraction, runners_per_plant, flowers_per_truss, fruit_per_metre,
+                 trusses_per_plant, fruit_radius, fruit_elongation, fruit_irregularity, ripe_colour,
+                 overripe_colour, pedicel_length, cluster_pull, growth_per_week, growth_speed,
+                 ripening_per_week, ripening_speed, harvest_rates, new_fruit_rate, truss_sway,
+                 big_move_probability, big_move, fruit_swing_deg, fruit_spin_deg, leaf_jitter_deg,
+                 leaf_turnover, sun_elevation_deg, light_gain, light_tint, ambient, colour_noise, shadows,
+                 angular_step_deg, scanner_offset, scanner_height, scanner_spacing, scanner_jitter,
+                 oversampling, range_noise, range_noise_per_m, grazing_cutoff_deg, mixed_pixel_fraction,
+                 position_error_m, position_error_deg, e57_local_frames, misalign_translation_m,
+                 misalign_rotation_deg]
 
   registration:
     description: Session registration (align each session onto the reference).
@@ -72,20 +87,22 @@ properties:
         minLength: 1
         default: none
       voxel_size:
-        description: Finest ICP scale (m).
-        type: number
-        exclusiveMinimum: 0
-        default: 0.005
+        description: >
+          Finest ICP scale (m), or `auto`: an eighth of the coarse voxel, at least the point spacing.
+        oneOf: [{type: number, exclusiveMinimum: 0}, {const: auto}]
+        default: auto
       coarse_voxel_size:
-        description: FPFH + RANSAC scale and first ICP scale (m); at least voxel_size.
-        type: number
-        exclusiveMinimum: 0
-        default: 0.04
+        description: >
+          FPFH + RANSAC scale and first ICP scale (m), at least voxel_size; or `auto`: an eighth of
+          the scene's thinnest extent, at least 8 point spacings.
+        oneOf: [{type: number, exclusiveMinimum: 0}, {const: auto}]
+        default: auto
       fruit_clearance:
-        description: Static structure = points at least this far from annotated fruit (m).
-        type: number
-        minimum: 0
-        default: 0.04
+        description: >
+          Static structure = points at least this far from annotated fruit (m), or `auto`: the
+          coarse voxel.
+        oneOf: [{type: number, minimum: 0}, {const: auto}]
+        default: auto
       coarse:
         description: "`auto`: RANSAC when ICP alone moves more than coarse_voxel_size."
         enum: [auto, always, never]
@@ -95,10 +112,9 @@ properties:
         enum: [point_to_plane, colored]
         default: point_to_plane
       max_correspondence:
-        description: Distance for the reported fitness and inlier RMSE (m).
-        type: number
-        exclusiveMinimum: 0
-        default: 0.01
+        description: "Distance for the reported fitness and inlier RMSE (m), or `auto`: 2 voxels."
+        oneOf: [{type: number, exclusiveMinimum: 0}, {const: auto}]
+        default: auto
       min_fitness:
         description: A session whose fitness is below this fails.
         type: number
@@ -106,10 +122,9 @@ properties:
         maximum: 1
         default: 0.8
       max_rmse:
-        description: A session whose inlier RMSE is above this fails (m).
-        type: number
-        exclusiveMinimum: 0
-        default: 0.006
+        description: "A session whose inlier RMSE is above this fails (m), or `auto`: 1.2 voxels."
+        oneOf: [{type: number, exclusiveMinimum: 0}, {const: auto}]
+        default: auto
       ransac_iterations:
         description: RANSAC iterations of the coarse estimate.
         type: integer
@@ -127,7 +142,7 @@ properties:
         minimum: 1
         default: 60
 
-  reid:
+  matcher:
     description: The learned matcher (support clouds, encoder, attention matcher, its training).
     type: object
     additionalProperties: false
@@ -154,7 +169,7 @@ properties:
             type: integer
             minimum: 1
             default: 1024
-      matcher:
+      network:
         description: Matcher architecture and the distance mask.
         type: object
         additionalProperties: false

@@ -33,10 +33,10 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.io.fruits import read_fruits
     from fruitpipe.io.points import read_points
     from fruitpipe.log import log, timed
-    from fruitpipe.reid.descriptors import DescriptorTable, write_descriptors
-    from fruitpipe.reid.infer import describe
-    from fruitpipe.reid.model import load_model
-    from fruitpipe.reid.summary import fruit_summary
+    from fruitpipe.matcher.descriptors import DescriptorTable, write_descriptors
+    from fruitpipe.matcher.infer import describe
+    from fruitpipe.matcher.model import load_model
+    from fruitpipe.matcher.summary import fruit_summary
     from fruitpipe.torch_setup import configure_torch
 
     if args.chunk < 1 or args.threads < 1:

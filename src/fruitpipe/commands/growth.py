@@ -36,8 +36,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from fruitpipe.errors import FruitpipeError
-    from fruitpipe.growth.season import SessionFiles, write_growth
     from fruitpipe.growth.tracks import GapRule
+    from fruitpipe.growth.write import SessionFiles, write_growth
     from fruitpipe.log import timed
     from fruitpipe.settings import build, read_settings
 

@@ -14,19 +14,13 @@ import argparse
 import json
 from pathlib import Path
 
+from fruitpipe.settings import add_settings_argument
+
 NAME = "register"
 HELP = "align a session's points onto the reference session (ICP, a matrix file, or none)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from fruitpipe.geometry.registration_settings import (
-        COARSE_MODES,
-        ICP_METHODS,
-        RegistrationSettings,
-        parse_scale,
-    )
-
-    defaults = RegistrationSettings()
     parser.add_argument("points", type=Path, help="the session's point table (scanner frame)")
     parser.add_argument(
         "--transform",
@@ -57,52 +51,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=[],
         help="fruit table of the reference session (repeatable)",
     )
-    parser.add_argument(
-        "--voxel-size",
-        type=parse_scale,
-        default=defaults.voxel_size,
-        help="finest ICP voxel (m), or auto: an eighth of the coarse voxel, at least the point spacing",
-    )
-    parser.add_argument(
-        "--coarse-voxel-size",
-        type=parse_scale,
-        default=defaults.coarse_voxel_size,
-        help="FPFH/RANSAC voxel and first ICP scale (m), or auto: an eighth of the scene's thinnest "
-        "extent, at least 8 point spacings",
-    )
-    parser.add_argument(
-        "--fruit-clearance",
-        type=parse_scale,
-        default=defaults.fruit_clearance,
-        help="static points are at least this far from fruit (m), or auto: the coarse voxel",
-    )
-    parser.add_argument(
-        "--coarse",
-        choices=COARSE_MODES,
-        default=defaults.coarse,
-        help="FPFH + RANSAC coarse alignment: auto = when ICP from the given pose "
-        "moves it by more than the coarse voxel",
-    )
-    parser.add_argument("--method", choices=ICP_METHODS, default=defaults.method, help="ICP variant")
-    parser.add_argument(
-        "--max-correspondence",
-        type=parse_scale,
-        default=defaults.max_correspondence,
-        help="distance for the reported fitness and inlier RMSE (m), or auto: 2 voxels",
-    )
-    parser.add_argument(
-        "--min-fitness", type=float, default=defaults.min_fitness, help="fail when the fitness is below this"
-    )
-    parser.add_argument(
-        "--max-rmse",
-        type=parse_scale,
-        default=defaults.max_rmse,
-        help="fail when the inlier RMSE is above this (m), or auto: 1.2 voxels",
-    )
-    parser.add_argument("--ransac-iterations", type=int, default=defaults.ransac_iterations)
-    parser.add_argument("--ransac-confidence", type=float, default=defaults.ransac_confidence)
-    parser.add_argument("--icp-iterations", type=int, default=defaults.icp_iterations, help="per ICP scale")
-    parser.add_argument("--seed", type=int, default=defaults.seed, help="RANSAC seed")
+    add_settings_argument(parser, "registration")
+    parser.add_argument("--seed", type=int, default=0, help="RANSAC seed")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -119,25 +69,16 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.io.fruits import read_fruits
     from fruitpipe.io.points import read_points, write_points
     from fruitpipe.log import log, timed
+    from fruitpipe.settings import build, read_settings
 
     session = args.session or args.points.stem
     table = read_points(args.points)
     report: dict = {"session": session, "transform": str(args.transform), "reference": None}
+    section = read_settings(args.settings, "register")["registration"]
+    # reference and transform are the workflow's (it passes them per session as flags)
+    knobs = {k: v for k, v in section.items() if k not in ("reference", "transform")}
+    settings = build(RegistrationSettings, knobs | {"seed": args.seed}, "registration")
     if args.transform == "icp" and args.reference is not None:
-        settings = RegistrationSettings(
-            voxel_size=args.voxel_size,
-            coarse_voxel_size=args.coarse_voxel_size,
-            fruit_clearance=args.fruit_clearance,
-            coarse=args.coarse,
-            method=args.method,
-            max_correspondence=args.max_correspondence,
-            min_fitness=args.min_fitness,
-            max_rmse=args.max_rmse,
-            ransac_iterations=args.ransac_iterations,
-            ransac_confidence=args.ransac_confidence,
-            icp_iterations=args.icp_iterations,
-            seed=args.seed,
-        )
         reference_name = args.reference_session or args.reference.stem
         reference = read_points(args.reference)
         with timed(

@@ -62,14 +62,14 @@ def run(args: argparse.Namespace) -> int:
 
 def _settings(args: argparse.Namespace):
     from fruitpipe.errors import FruitpipeError
-    from fruitpipe.reid.settings import Augmentation, MatcherConfig, SupportConfig, TrainConfig
+    from fruitpipe.matcher.settings import MatcherAugmentation, MatcherTraining, NetworkConfig, SupportConfig
     from fruitpipe.settings import build, read_settings
 
-    section = read_settings(args.settings, "reid train")["reid"]
-    support = build(SupportConfig, section["support"], "reid.support")
-    matcher = build(MatcherConfig, section["matcher"], "reid.matcher")
-    augment = build(Augmentation, section["augment"], "reid.augment")
-    train = build(TrainConfig, {**section["train"], "seed": args.train_seed}, "reid.train")
+    section = read_settings(args.settings, "reid train")["matcher"]
+    support = build(SupportConfig, section["support"], "matcher.support")
+    matcher = build(NetworkConfig, section["network"], "matcher.network")
+    augment = build(MatcherAugmentation, section["augment"], "matcher.augment")
+    train = build(MatcherTraining, {**section["train"], "seed": args.train_seed}, "matcher.train")
     train = dataclasses.replace(train, augment=augment)
     if support.radius <= 0 or support.voxel_size <= 0 or support.max_points < 1:
         raise FruitpipeError("support radius and voxel size must be > 0 and max points >= 1")
@@ -85,9 +85,9 @@ def _load_session(points_path: str, fruits_path: str, support, seed: int):
 
     from fruitpipe.io.fruits import read_fruits
     from fruitpipe.io.points import read_points
-    from fruitpipe.reid.data import SessionFruits
-    from fruitpipe.reid.summary import fruit_summary
-    from fruitpipe.reid.support import extract_supports
+    from fruitpipe.matcher.data import SessionFruits
+    from fruitpipe.matcher.summary import fruit_summary
+    from fruitpipe.matcher.support import extract_supports
 
     points = read_points(points_path)
     fruits = read_fruits(fruits_path)
@@ -104,9 +104,9 @@ def _train(args: argparse.Namespace) -> int:
     from fruitpipe.errors import FruitpipeError
     from fruitpipe.io.atomic import atomic_path
     from fruitpipe.log import log, timed
-    from fruitpipe.reid.data import Pair
-    from fruitpipe.reid.model import save_model
-    from fruitpipe.reid.train import train_model
+    from fruitpipe.matcher.data import Pair
+    from fruitpipe.matcher.model import save_model
+    from fruitpipe.matcher.train import train_model
 
     lists = [args.previous_points, args.previous_fruits, args.current_points, args.current_fruits]
     if len({len(x) for x in lists}) != 1:
@@ -151,9 +151,9 @@ def _train(args: argparse.Namespace) -> int:
 def _match(args: argparse.Namespace) -> int:
     from fruitpipe.io.matches import matches_frame, write_matches
     from fruitpipe.log import log, timed
-    from fruitpipe.reid.descriptors import read_descriptors
-    from fruitpipe.reid.infer import chosen_ids, match
-    from fruitpipe.reid.model import load_model
+    from fruitpipe.matcher.descriptors import read_descriptors
+    from fruitpipe.matcher.infer import chosen_ids, match
+    from fruitpipe.matcher.model import load_model
 
     model, _ = load_model(args.model)
     previous = read_descriptors(args.previous)

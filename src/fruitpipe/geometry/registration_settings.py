@@ -1,16 +1,16 @@
-"""The knobs of session registration (config section ``registration``).
+"""The knobs of session registration (config section ``registration``; the defaults are the
+config schema's, fruitpipe.settings.from_schema).
 
-Kept apart from the estimation code so the command line can show the defaults without
-importing open3d, scipy and pandas (every ``fruitpipe`` call builds the whole parser).
+Kept apart from the estimation code so the knobs can be checked without importing open3d.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 from dataclasses import dataclass
 
 from fruitpipe.errors import FruitpipeError
+from fruitpipe.settings import from_schema, section_defaults
 
 COARSE_MODES = ("auto", "always", "never")
 ICP_METHODS = ("point_to_plane", "colored")
@@ -19,20 +19,24 @@ AUTO_SCALES = ("voxel_size", "coarse_voxel_size", "fruit_clearance", "max_corres
 
 
 @dataclass(frozen=True)
+@from_schema(
+    lambda: {k: v for k, v in section_defaults("registration").items() if k not in ("reference", "transform")}
+)
 class RegistrationSettings:
-    """Every knob of the estimate (config section ``registration``)."""
+    """Every knob of the estimate (config section ``registration`` but the workflow's
+    ``reference`` and ``transform``, which the command takes per session)."""
 
-    voxel_size: float | str = AUTO  # finest ICP scale (m), or auto
-    coarse_voxel_size: float | str = AUTO  # FPFH + RANSAC scale, and the first ICP scale (m), or auto
-    fruit_clearance: float | str = AUTO  # static points are at least this far from fruit (m), or auto
-    coarse: str = "auto"  # auto: FPFH + RANSAC when ICP alone moves > coarse_voxel_size
-    method: str = "point_to_plane"  # or "colored"
-    max_correspondence: float | str = AUTO  # distance for the reported fitness / inlier RMSE (m), or auto
-    min_fitness: float = 0.8  # poorer registrations fail
-    max_rmse: float | str = AUTO  # (m) poorer ones fail; includes ~0.8 voxel of sampling spacing, or auto
-    ransac_iterations: int = 200000
-    ransac_confidence: float = 0.9999
-    icp_iterations: int = 60
+    voxel_size: float | str  # finest ICP scale (m), or auto
+    coarse_voxel_size: float | str  # FPFH + RANSAC scale, and the first ICP scale (m), or auto
+    fruit_clearance: float | str  # static points are at least this far from fruit (m), or auto
+    coarse: str  # auto: FPFH + RANSAC when ICP alone moves > coarse_voxel_size
+    method: str  # point_to_plane or colored
+    max_correspondence: float | str  # distance for the reported fitness / inlier RMSE (m), or auto
+    min_fitness: float  # poorer registrations fail
+    max_rmse: float | str  # (m) poorer ones fail; includes ~0.8 voxel of sampling spacing, or auto
+    ransac_iterations: int
+    ransac_confidence: float
+    icp_iterations: int
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -65,13 +69,3 @@ class RegistrationSettings:
     def resolved(self) -> bool:
         """Whether no scale is left ``auto``."""
         return all(getattr(self, name) != AUTO for name in AUTO_SCALES)
-
-
-def parse_scale(text: str) -> float | str:
-    """A command-line scale: ``auto`` or a number of metres."""
-    if text.strip().lower() == AUTO:
-        return AUTO
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected metres or 'auto', got {text!r}") from None

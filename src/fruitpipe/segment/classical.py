@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from fruitpipe.geometry.voxelize import occupied_voxels, voxel_means
+from fruitpipe.geometry.voxel_grid import occupied_voxels, voxel_means
 from fruitpipe.metrics.panoptic import PanopticEvaluator
 
 

@@ -22,8 +22,8 @@ from fruitpipe.settings import from_schema, preset_defaults
 
 @dataclass
 @from_schema(lambda: preset_defaults("train")["augment"])
-class Augmentation:
-    """Augmentation knobs (paper: yaw, x/y flips, x/y scale in [0.97, 1.03], jitter)."""
+class SegmenterAugmentation:
+    """SegmenterAugmentation knobs (paper: yaw, x/y flips, x/y scale in [0.97, 1.03], jitter)."""
 
     yaw: bool
     flip: bool
@@ -90,7 +90,7 @@ def bbox_middle(xyz: np.ndarray) -> np.ndarray:
 
 
 def augment(
-    xyz: np.ndarray, centre: np.ndarray, aug: Augmentation, rng: np.random.Generator
+    xyz: np.ndarray, centre: np.ndarray, aug: SegmenterAugmentation, rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray]:
     """Apply one random similarity (yaw, flips, x/y scale) to points and centres, then jitter
     the points only. Inputs are already centred."""
@@ -123,7 +123,7 @@ class Batch:
 
 
 def sample_batch(
-    scenes: list[Scene], batch_size: int, width: float, aug: Augmentation, rng: np.random.Generator
+    scenes: list[Scene], batch_size: int, width: float, aug: SegmenterAugmentation, rng: np.random.Generator
 ) -> Batch:
     """``batch_size`` augmented crops from randomly chosen scenes."""
     parts = []

@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 from fruitpipe.errors import FruitpipeError
-from fruitpipe.segment.data import Augmentation
+from fruitpipe.segment.data import SegmenterAugmentation
 from fruitpipe.segment.loss import LossWeights
 from fruitpipe.segment.model import ModelConfig
 from fruitpipe.settings import from_schema, preset_defaults
@@ -22,7 +22,7 @@ from fruitpipe.settings import from_schema, preset_defaults
 
 @dataclass
 @from_schema(lambda: preset_defaults("train"))
-class TrainConfig:
+class SegmenterTraining:
     """Optimisation: AdamW, lr0 · decay^epoch, gradient clipping, checkpoint by val fruit PQ."""
 
     epochs: int
@@ -36,7 +36,7 @@ class TrainConfig:
     val_every: int  # epochs between validations (the last epoch is always validated)
     seed: int = 0
     loss: LossWeights = field(default_factory=LossWeights)
-    augment: Augmentation = field(default_factory=Augmentation)
+    augment: SegmenterAugmentation = field(default_factory=SegmenterAugmentation)
 
 
 @dataclass
@@ -66,7 +66,7 @@ class SegmentConfig:
     """One preset: everything training and inference need (stored in the checkpoint)."""
 
     model: ModelConfig = field(default_factory=ModelConfig)
-    train: TrainConfig = field(default_factory=TrainConfig)
+    train: SegmenterTraining = field(default_factory=SegmenterTraining)
     infer: InferConfig = field(default_factory=InferConfig)
 
 

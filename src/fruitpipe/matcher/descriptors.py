@@ -17,7 +17,7 @@ import pyarrow.parquet as pq
 
 from fruitpipe.errors import input_error
 from fruitpipe.io.atomic import atomic_path
-from fruitpipe.reid.summary import SUMMARY_COLUMNS
+from fruitpipe.matcher.summary import SUMMARY_COLUMNS
 
 COLUMNS = ["fruit_id", "x", "y", "z", *SUMMARY_COLUMNS, "descriptor"]
 

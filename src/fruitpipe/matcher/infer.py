@@ -6,10 +6,10 @@ import numpy as np
 import torch
 
 from fruitpipe.assign import NO_MATCH, greedy_assign
-from fruitpipe.reid.encoder import encode_supports
-from fruitpipe.reid.matcher import match_probabilities
-from fruitpipe.reid.model import ReidModel
-from fruitpipe.reid.support import Support, extract_supports
+from fruitpipe.matcher.encoder import encode_supports
+from fruitpipe.matcher.model import ReidModel
+from fruitpipe.matcher.network import match_probabilities
+from fruitpipe.matcher.support import Support, extract_supports
 
 
 def describe(
@@ -43,7 +43,7 @@ def match(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Greedy batch matching of current to previous fruit.
 
-    The summaries (K, 5) (:mod:`fruitpipe.reid.summary`) are needed by a model trained with
+    The summaries (K, 5) (:mod:`fruitpipe.matcher.summary`) are needed by a model trained with
     them. Returns per current fruit the index of the chosen previous fruit (``NO_MATCH`` = -1)
     and the probability of the chosen column (of "no match" when unmatched).
     """

@@ -4,7 +4,7 @@ Week to week a strawberry grows and only ever ripens, and a picked fruit's place
 taken by a new one that is small and green. A learned support descriptor has to find that
 out from a few hundred labelled fruit; the fruit table states it directly. So each
 candidate row of the matcher also carries ``[s_q ‖ s_j ‖ s_q − s_j]`` of the features below
-(config ``reid.matcher.fruit_summary``), and the network learns how far to trust them.
+(config ``matcher.network.fruit_summary``), and the network learns how far to trust them.
 
 Features are chosen to survive what changes between scans: log size (growth is a ratio),
 log point count (how much to believe the other two), and colour as two chromaticity

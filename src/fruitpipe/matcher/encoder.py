@@ -14,7 +14,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from fruitpipe.reid.support import Support
+from fruitpipe.matcher.support import Support
 from fruitpipe.sparse import SparseTensor, global_avg_pool, voxelize
 from fruitpipe.sparse import nn as spnn
 

@@ -1,4 +1,4 @@
-# Python for rules/learned_reid.smk (the learned matcher): its settings and input functions.
+# Python for rules/matcher.smk (the learned matcher): its settings and input functions.
 #
 #   matcher_training((side, what)) points or ground-truth fruit of one side of every
 #                                  training pair (side 0 = previous, 1 = current).

@@ -22,9 +22,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from fruitpipe.reid.settings import Augmentation
-from fruitpipe.reid.summary import relit
-from fruitpipe.reid.support import Support
+from fruitpipe.matcher.settings import MatcherAugmentation
+from fruitpipe.matcher.summary import relit
+from fruitpipe.matcher.support import Support
 
 
 @dataclass
@@ -32,7 +32,7 @@ class SessionFruits:
     """The fruit of one session: ids (K,), centres (K, 3), support clouds and summaries.
 
     ``summary`` (K, 5): the fruit table's radius, point count and mean colour
-    (:mod:`fruitpipe.reid.summary`); None where a matcher does not use them.
+    (:mod:`fruitpipe.matcher.summary`); None where a matcher does not use them.
     """
 
     fruit_id: np.ndarray
@@ -73,7 +73,7 @@ class Pair:
         return current[near], previous[near]
 
 
-def row_axis(centres: np.ndarray) -> np.ndarray:
+def row_direction(centres: np.ndarray) -> np.ndarray:
     """Unit horizontal vector along which the fruit spread most (the row direction)."""
     xy = centres[:, :2] - centres[:, :2].mean(axis=0)
     if len(xy) < 2:
@@ -88,7 +88,7 @@ def split_along_row(pair: Pair, val_fraction: float) -> tuple[Pair, Pair]:
     Both sessions are cut at the same position, so a fruit and its previous self land on
     the same side (up to fruit that moved across the cut by millimetres).
     """
-    axis = row_axis(pair.current.centres)
+    axis = row_direction(pair.current.centres)
     cut = np.quantile(pair.current.centres @ axis, 1.0 - val_fraction)
     parts = []
     for side in (np.less, np.greater_equal):
@@ -174,7 +174,7 @@ def sample_window(pair: Pair, n_fruit: int, margin: float, rng: np.random.Genera
     """
     if len(pair.current) <= n_fruit:
         return pair
-    axis = row_axis(pair.current.centres)
+    axis = row_direction(pair.current.centres)
     along = pair.current.centres @ axis
     order = np.argsort(along, kind="stable")
     start = int(rng.integers(0, len(order) - n_fruit + 1))
@@ -195,7 +195,7 @@ def _random_rotation(max_deg: float, rng: np.random.Generator) -> np.ndarray:
 
 
 def augment_support(
-    support: Support, aug: Augmentation, rng: np.random.Generator, light: np.ndarray | None = None
+    support: Support, aug: MatcherAugmentation, rng: np.random.Generator, light: np.ndarray | None = None
 ) -> Support:
     """Rotate about the centre, jitter xyz per point, relight, shift and jitter colour.
 
@@ -212,13 +212,13 @@ def augment_support(
     return Support(offsets.astype(np.float32), np.clip(rgb, 0.0, 1.0).astype(np.float32))
 
 
-def session_light(aug: Augmentation, rng: np.random.Generator) -> np.ndarray:
+def session_light(aug: MatcherAugmentation, rng: np.random.Generator) -> np.ndarray:
     """A session's colour gain (3,): brightness U(1 − g, 1 + g) times a per-channel tint."""
     gain = rng.uniform(1.0 - aug.light_gain, 1.0 + aug.light_gain)
     return gain * (1.0 + rng.normal(0, aug.light_tint, 3))
 
 
-def augment_pair(pair: Pair, aug: Augmentation, rng: np.random.Generator) -> Pair:
+def augment_pair(pair: Pair, aug: MatcherAugmentation, rng: np.random.Generator) -> Pair:
     """Fruit dropout in both sessions, a lighting change per session, then per-support
     augmentation and centre noise.
 

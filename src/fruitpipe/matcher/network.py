@@ -13,13 +13,13 @@ padding), so they never influence the near candidates' scores, their logit is �
 probability, the distance mask) and attention costs O(A·k²) for k near candidates rather
 than O(A·B²).
 
-Fruit summaries (config ``reid.matcher.fruit_summary``, :mod:`fruitpipe.reid.summary`):
+Fruit summaries (config ``matcher.network.fruit_summary``, :mod:`fruitpipe.matcher.summary`):
 each candidate row also carries the size, point count and colour of query and candidate
 from the fruit tables, so that "grew a little and ripened" and "a new green fruit where a
 red one was picked" are inputs rather than something to infer from a few hundred labels.
 The no-match row stays all zeros.
 
-Summary prior (config ``reid.matcher.summary_prior``): a second fused term, built like the
+Summary prior (config ``matcher.network.summary_prior``): a second fused term, built like the
 spatial prior. Each candidate's logit also gets ``−Σ_k w_k min((Δ_k − μ_k)², c_k)`` over the
 four summary features' differences Δ (query minus candidate): a robust Gaussian
 log-likelihood of how a fruit changes in a week. :meth:`AttentionMatcher.init_summary_prior`
@@ -28,7 +28,7 @@ and redden), ``w = 1 / 2s²`` with s the scaled median absolute deviation, and t
 ``c = (3s)²`` so that one badly observed feature (a fruit seen by three points) costs at most
 4.5 rather than vetoing the match. The weights stay learnable.
 
-Optional spatial prior (config ``reid.matcher.spatial_prior``): a learned, non-negative
+Optional spatial prior (config ``matcher.network.spatial_prior``): a learned, non-negative
 weight β adds ``−β (‖c_q − c_j‖ / h)²`` to each candidate's logit, a fused score of learned
 similarity and proximity. β starts from the Gaussian fitted to the training pairs' true
 motions (:meth:`AttentionMatcher.init_prior`), so the network has the nearest-neighbour
@@ -36,7 +36,7 @@ cue at its right strength from the first step and learns what proximity cannot t
 
 No-match calibration: a scalar ``no_match_bias`` (a buffer, saved with the weights) is
 added to the no-match logit. Training chooses it after the weights, by the mF1 of the
-labelled pairs (:func:`fruitpipe.reid.train.calibrate_no_match`), just as the nearest-
+labelled pairs (:func:`fruitpipe.matcher.train.calibrate_no_match`), just as the nearest-
 neighbour baseline chooses its distance threshold on the training pair: the cross-entropy fits
 probabilities, but the greedy read-out's match-or-not decision is what F1n and F1p
 count, and one scalar moves that decision without touching what was learned.
@@ -48,15 +48,15 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from fruitpipe.reid.posenc import positional_encoding
-from fruitpipe.reid.settings import MatcherConfig
-from fruitpipe.reid.summary import FEATURES, pair_features
+from fruitpipe.matcher.posenc import positional_encoding
+from fruitpipe.matcher.settings import NetworkConfig
+from fruitpipe.matcher.summary import FEATURES, pair_features
 
 
 class AttentionMatcher(nn.Module):
     """Logits (A, B+1) for A queries against B candidates; column 0 is "no match"."""
 
-    def __init__(self, config: MatcherConfig) -> None:
+    def __init__(self, config: NetworkConfig) -> None:
         super().__init__()
         self.config = config
         row = 2 * config.descriptor_dim + (3 * FEATURES if config.fruit_summary else 0)

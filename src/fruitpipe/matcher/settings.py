@@ -12,9 +12,9 @@ from fruitpipe.settings import from_schema
 
 
 @dataclass
-@from_schema("reid.support")
+@from_schema("matcher.support")
 class SupportConfig:
-    """How support clouds are cut and voxelized (``reid.support``)."""
+    """How support clouds are cut and voxelized (``matcher.support``)."""
 
     radius: float
     voxel_size: float
@@ -25,9 +25,9 @@ class SupportConfig:
 
 
 @dataclass
-@from_schema("reid.matcher")
-class MatcherConfig:
-    """Matcher architecture and the distance mask (``reid.matcher``)."""
+@from_schema("matcher.network")
+class NetworkConfig:
+    """Matcher architecture and the distance mask (``matcher.network``)."""
 
     descriptor_dim: int
     model_dim: int
@@ -46,9 +46,9 @@ class MatcherConfig:
 
 
 @dataclass
-@from_schema("reid.augment")
-class Augmentation:
-    """Per-support perturbations and fruit dropout (``reid.augment``)."""
+@from_schema("matcher.augment")
+class MatcherAugmentation:
+    """Per-support perturbations and fruit dropout (``matcher.augment``)."""
 
     rotation_deg: float
     xyz_jitter: float
@@ -61,9 +61,9 @@ class Augmentation:
 
 
 @dataclass
-@from_schema("reid.train")
-class TrainConfig:
-    """Optimisation settings (``reid.train``)."""
+@from_schema("matcher.train")
+class MatcherTraining:
+    """Optimisation settings (``matcher.train``)."""
 
     steps: int
     lr: float
@@ -76,4 +76,4 @@ class TrainConfig:
     eval_every: int
     self_pairs: float  # share of steps drawn from a self-pair (data.self_pair) instead of a true pair
     seed: int = 0
-    augment: Augmentation = field(default_factory=Augmentation)
+    augment: MatcherAugmentation = field(default_factory=MatcherAugmentation)

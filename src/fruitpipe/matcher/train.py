@@ -22,15 +22,15 @@ import torch
 
 from fruitpipe.assign import greedy_assign
 from fruitpipe.log import log
+from fruitpipe.matcher.data import MotionModel, Pair, augment_pair, sample_window, self_pair, split_along_row
+from fruitpipe.matcher.encoder import DEFAULT_CHANNELS, encode_supports
+from fruitpipe.matcher.infer import chosen_ids, encode, match
+from fruitpipe.matcher.losses import matching_loss
+from fruitpipe.matcher.model import ReidModel
+from fruitpipe.matcher.network import match_probabilities
+from fruitpipe.matcher.settings import MatcherTraining, NetworkConfig, SupportConfig
+from fruitpipe.matcher.summary import FEATURES, SUMMARY_COLUMNS, summary_features
 from fruitpipe.metrics.reid import reid_counts, reid_scores
-from fruitpipe.reid.data import MotionModel, Pair, augment_pair, sample_window, self_pair, split_along_row
-from fruitpipe.reid.encoder import DEFAULT_CHANNELS, encode_supports
-from fruitpipe.reid.infer import chosen_ids, encode, match
-from fruitpipe.reid.losses import matching_loss
-from fruitpipe.reid.matcher import match_probabilities
-from fruitpipe.reid.model import ReidModel
-from fruitpipe.reid.settings import MatcherConfig, SupportConfig, TrainConfig
-from fruitpipe.reid.summary import FEATURES, SUMMARY_COLUMNS, summary_features
 
 #: No-match biases tried by :func:`calibrate_no_match` (logit units; the fused priors put a
 #: candidate at the match radius some 10-15 logits down, so the grid spans that much).
@@ -137,7 +137,7 @@ def _summaries(pair: Pair) -> tuple[torch.Tensor | None, torch.Tensor | None]:
     )
 
 
-def _step_loss(model: ReidModel, pair: Pair, cfg: TrainConfig):
+def _step_loss(model: ReidModel, pair: Pair, cfg: MatcherTraining):
     n_prev = len(pair.previous)
     desc = encode_supports(
         model.encoder,
@@ -156,8 +156,8 @@ def _step_loss(model: ReidModel, pair: Pair, cfg: TrainConfig):
 def train_model(
     pairs: Sequence[Pair],
     support: SupportConfig,
-    matcher: MatcherConfig,
-    cfg: TrainConfig,
+    matcher: NetworkConfig,
+    cfg: MatcherTraining,
     channels: Sequence[int] = DEFAULT_CHANNELS,
 ) -> tuple[ReidModel, dict]:
     """Train on the spatial training parts of ``pairs``; returns the best model and a summary."""

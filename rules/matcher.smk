@@ -4,7 +4,7 @@
 # Scored by rules/reid.smk like the baselines once `attention` is listed in
 # config `reid_eval.methods`; this file only writes
 # results/matches/attention/{instances}/{session}.parquet. Settings and input functions
-# are in rules/common_learned_reid.smk.
+# are in rules/common_matcher.smk.
 
 rule train_matcher:
     """Encoder + attention matcher on the ground-truth fruit of the train/val pairs (best validation mF1)."""
@@ -22,7 +22,7 @@ rule train_matcher:
     benchmark:
         "results/benchmarks/train_matcher/train_matcher.tsv"
     params:
-        settings=step_settings("reid"),
+        settings=step_settings("matcher"),
         seed=config["seed"],
     threads: 2
     resources:

@@ -14,9 +14,9 @@ from torch import nn
 
 from fruitpipe.errors import input_error
 from fruitpipe.io.atomic import atomic_path
-from fruitpipe.reid.encoder import DEFAULT_CHANNELS, FruitEncoder
-from fruitpipe.reid.matcher import AttentionMatcher
-from fruitpipe.reid.settings import MatcherConfig, SupportConfig
+from fruitpipe.matcher.encoder import DEFAULT_CHANNELS, FruitEncoder
+from fruitpipe.matcher.network import AttentionMatcher
+from fruitpipe.matcher.settings import NetworkConfig, SupportConfig
 
 FORMAT = "fruitpipe-matcher-2"
 
@@ -25,7 +25,7 @@ class ReidModel(nn.Module):
     """Descriptor encoder and attention matcher, trained together."""
 
     def __init__(
-        self, support: SupportConfig, matcher: MatcherConfig, channels: Sequence[int] = DEFAULT_CHANNELS
+        self, support: SupportConfig, matcher: NetworkConfig, channels: Sequence[int] = DEFAULT_CHANNELS
     ) -> None:
         super().__init__()
         if channels[-1] != matcher.descriptor_dim:
@@ -64,7 +64,7 @@ def load_model(path: str | Path) -> tuple[ReidModel, dict]:
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise input_error(path, f"not a matcher model (expected format {FORMAT})")
     model = ReidModel(
-        SupportConfig(**payload["support"]), MatcherConfig(**payload["matcher"]), payload["channels"]
+        SupportConfig(**payload["support"]), NetworkConfig(**payload["matcher"]), payload["channels"]
     )
     model.load_state_dict(payload["state_dict"])
     model.eval()
