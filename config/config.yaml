@@ -7,6 +7,8 @@ seed: 0
 synth:
   preset: demo        # demo | tiny (docs/synth.md)
   out_dir: results/demo
+  family_member: null # a member of the family of seasons (its seed or demo; docs/synth.md); null: the preset's
+  family_role: null   # train | tune | test: the role the member is drawn for (needed with family_member)
   overrides: {}       # any preset parameter, e.g. {row_length: 1.0, angular_step_deg: 0.1};
                       # {misalign_translation_m: 0.5, misalign_rotation_deg: 20} misaligns every session
 

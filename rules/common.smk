@@ -19,10 +19,10 @@
 #   evaluated_sessions()       labelled test sessions whose predecessor is labelled too.
 #   training_pairs(*roles)     consecutive (previous, current) labelled pairs whose roles
 #                              are both in roles (default train, val), in date order.
-#   code_of(command)           the source files a step runs, as tracked inputs: the import
-#                              closure of the entry point and of the step module (e.g.
-#                              "commands/describe.py"), so a code change re-runs exactly the
-#                              jobs whose step imports the changed file.
+#   code_of(command)           the source files an action runs, as tracked inputs: the import
+#                              closure of the entry point and of the action module (e.g.
+#                              "commands/reid/describe.py", with its stage package), so a code
+#                              change re-runs exactly the jobs whose action imports the changed file.
 #   synth_outputs(column)      the sheet's scan or labels files under the synth out_dir.
 #   step_settings(*keys)       the config sections a step reads ("baselines.riccardi"), as the
 #                              JSON of its --settings (config layout; the Snakefile's validate
@@ -245,16 +245,18 @@ def _imported_files(path):
 
 
 def code_of(command):
-    """The source files that `fruitpipe STEP` runs for the step module ``command`` (a path under
-    src/fruitpipe, e.g. "commands/describe.py"): the import closure of the entry point and of
-    the module, as tracked inputs, so a code change re-runs exactly the jobs that import it.
+    """The source files that `fruitpipe STAGE [ACTION]` runs for the action module ``command``
+    (a path under src/fruitpipe, e.g. "commands/reid/describe.py"): the import closure of the
+    entry point, of the module and of the packages it sits in, as tracked inputs, so a code
+    change re-runs exactly the jobs that import it.
 
-    The entry point imports every step module to build its parser, but runs only one; the
-    other steps are not part of a job's code."""
+    The entry point imports every action module to build its parser, but runs only one; the
+    other actions are not part of a job's code."""
     start = PACKAGE_DIR / command
     if not start.is_file():
         raise WorkflowError(f"code_of(): {start} does not exist")
-    seen, todo = set(), [PACKAGE_DIR / "cli.py", start]
+    packages = [folder / "__init__.py" for folder in start.parents if folder.is_relative_to(PACKAGE_DIR)]
+    seen, todo = set(), [PACKAGE_DIR / "cli.py", start, *packages]
     while todo:
         path = todo.pop()
         if path not in seen:

@@ -68,7 +68,7 @@ def report_match_inputs(wildcards):
 
 
 def report_match_args(wildcards, input):
-    """Options of ``fruitpipe plot matches`` for the inputs above and its settings (the section
+    """Options of ``fruitpipe report matches`` for the inputs above and its settings (the section
     knobs, and for predicted instances how they are tied to ground truth)."""
     parts = ["--previous-session", previous_session(wildcards.session)]
     for name in ("gt_fruits", "predicted_instances"):

@@ -6,7 +6,7 @@ use rule match_nn as link_nn with:
         previous=_previous_fruits,
         current="results/fruits/{instances}/{session}.parquet",
         threshold=rules.tune_nn.output.threshold,
-        code=code_of("commands/match.py"),
+        code=code_of("commands/reid/baseline.py"),
     output:
         matches="results/links/nn/{instances}/{session}.parquet",
     log:
@@ -17,7 +17,7 @@ use rule match_riccardi as link_riccardi with:
     input:
         previous=_previous_fruits,
         current="results/fruits/{instances}/{session}.parquet",
-        code=code_of("commands/match.py"),
+        code=code_of("commands/reid/baseline.py"),
     output:
         matches="results/links/riccardi/{instances}/{session}.parquet",
     log:
@@ -29,7 +29,7 @@ use rule match_attention as link_attention with:
         previous=_previous_descriptors,
         current="results/descriptors/{instances}/{session}.parquet",
         model=rules.train_matcher.output.model,
-        code=code_of("commands/reid.py"),
+        code=code_of("commands/reid/match.py"),
     output:
         matches="results/links/attention/{instances}/{session}.parquet",
     log:
@@ -40,7 +40,7 @@ rule growth:
     """Tracks of the configured matcher over the season, and the three growth tables."""
     input:
         unpack(growth_inputs),
-        code=code_of("commands/growth.py"),
+        code=code_of("commands/growth/tables.py"),
     output:
         fruits="results/growth/fruits.csv",
         weekly="results/growth/weekly.csv",
@@ -59,7 +59,7 @@ rule growth:
         mem_mb=lambda wildcards, input: max(2000, int(3 * input.size_mb)),
         runtime=10,
     shell:
-        "fruitpipe growth {params.files} --method {params.method} --instances-name {params.instances}"
+        "fruitpipe growth tables {params.files} --method {params.method} --instances-name {params.instances}"
         " --settings {params.settings:q} --out-dir {params.out_dir:q}"
         " 2> {log:q}"
 
@@ -71,7 +71,7 @@ rule inspect:
         instances=lambda wildcards: ([] if GROWTH_INSTANCES == "ground_truth"
                                      else f"results/instances/{GROWTH_INSTANCES}/{wildcards.session}.parquet"),
         tracks=rules.growth.output.fruits,
-        code=code_of("commands/inspect.py"),
+        code=code_of("commands/growth/inspect.py"),
     output:
         laz="results/inspect/{session}.laz",
     log:
@@ -83,7 +83,7 @@ rule inspect:
         mem_mb=lambda wildcards, input: max(1000, int(4 * input.size_mb)),
         runtime=5,
     shell:
-        "fruitpipe inspect --points {input.points:q} {params.instances} --tracks {input.tracks:q}"
+        "fruitpipe growth inspect --points {input.points:q} {params.instances} --tracks {input.tracks:q}"
         " --session {wildcards.session} --out {output.laz:q} 2> {log:q}"
 
 
@@ -91,7 +91,7 @@ rule tracking:
     """Whole tracks, ID switches and fragmentations of every matcher's tracks (labelled sessions)."""
     input:
         unpack(tracking_inputs),
-        code=code_of("commands/tracking.py"),
+        code=code_of("commands/growth/tracking.py"),
     output:
         table="results/metrics/tracking.csv",
     log:
@@ -105,5 +105,5 @@ rule tracking:
         mem_mb=lambda wildcards, input: max(2000, int(3 * input.size_mb)),
         runtime=10,
     shell:
-        "fruitpipe tracking {params.files} --instances-name {params.instances} --settings {params.settings:q}"
+        "fruitpipe growth tracking {params.files} --instances-name {params.instances} --settings {params.settings:q}"
         " --out {output.table:q} 2> {log:q}"

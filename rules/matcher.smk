@@ -13,7 +13,7 @@ rule train_matcher:
         previous_fruits=matcher_training((0, "fruits")),
         current_points=matcher_training((1, "points")),
         current_fruits=matcher_training((1, "fruits")),
-        code=code_of("commands/reid.py"),
+        code=code_of("commands/reid/train.py"),
     output:
         model="results/models/matcher.pt",
         summary="results/models/matcher.json",
@@ -42,7 +42,7 @@ rule describe:
         points="results/points/{session}.parquet",
         fruits="results/fruits/{instances}/{session}.parquet",
         model=rules.train_matcher.output.model,
-        code=code_of("commands/describe.py"),
+        code=code_of("commands/reid/describe.py"),
     output:
         descriptors="results/descriptors/{instances}/{session}.parquet",
     log:
@@ -56,7 +56,7 @@ rule describe:
         mem_mb=3000,
         runtime=10,
     shell:
-        "fruitpipe describe --points {input.points:q} --fruits {input.fruits:q} --model {input.model:q}"
+        "fruitpipe reid describe --points {input.points:q} --fruits {input.fruits:q} --model {input.model:q}"
         " --seed {params.seed} --threads {threads} --out {output.descriptors:q} 2> {log:q}"
 
 
@@ -66,7 +66,7 @@ rule match_attention:
         previous=previous_gt_descriptors,
         current="results/descriptors/{instances}/{session}.parquet",
         model=rules.train_matcher.output.model,
-        code=code_of("commands/reid.py"),
+        code=code_of("commands/reid/match.py"),
     output:
         matches="results/matches/attention/{instances}/{session}.parquet",
     log:

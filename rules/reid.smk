@@ -11,7 +11,7 @@ rule gt_fruits:
     """Ground-truth fruit table (centre, radius, colour) of a labelled session."""
     input:
         points="results/points/{session}.parquet",
-        code=code_of("commands/fruits.py"),
+        code=code_of("commands/segment/fruits.py"),
     output:
         fruits="results/fruits/ground_truth/{session}.parquet",
     log:
@@ -21,7 +21,7 @@ rule gt_fruits:
         mem_mb=lambda wildcards, input: max(1000, int(4 * input.size_mb)),
         runtime=5,
     shell:
-        "fruitpipe fruits {input.points:q} --out {output.fruits:q} 2> {log:q}"
+        "fruitpipe segment fruits {input.points:q} --out {output.fruits:q} 2> {log:q}"
 
 
 rule tune_nn:
@@ -29,7 +29,7 @@ rule tune_nn:
     input:
         previous=_training_fruits(0),
         current=_training_fruits(1),
-        code=code_of("commands/match.py"),
+        code=code_of("commands/reid/tune_nn.py"),
     output:
         threshold="results/models/nn_threshold.json",
     log:
@@ -46,7 +46,7 @@ rule tune_nn:
         mem_mb=1000,
         runtime=10,
     shell:
-        "fruitpipe match tune-nn --previous {input.previous:q} --current {input.current:q}"
+        "fruitpipe reid tune-nn --previous {input.previous:q} --current {input.current:q}"
         " --storage {params.storage:q} --settings {params.settings:q}"
         " --seed {params.seed} --out {output.threshold:q} 2> {log:q}"
 
@@ -57,7 +57,7 @@ rule match_nn:
         previous=_previous_gt_fruits,
         current="results/fruits/{instances}/{session}.parquet",
         threshold=rules.tune_nn.output.threshold,
-        code=code_of("commands/match.py"),
+        code=code_of("commands/reid/baseline.py"),
     output:
         matches="results/matches/nn/{instances}/{session}.parquet",
     log:
@@ -67,7 +67,7 @@ rule match_nn:
         mem_mb=1000,
         runtime=5,
     shell:
-        "fruitpipe match --method nn --previous {input.previous:q} --current {input.current:q}"
+        "fruitpipe reid baseline --method nn --previous {input.previous:q} --current {input.current:q}"
         " --threshold-file {input.threshold:q} --out {output.matches:q} 2> {log:q}"
 
 
@@ -76,7 +76,7 @@ rule match_riccardi:
     input:
         previous=_previous_gt_fruits,
         current="results/fruits/{instances}/{session}.parquet",
-        code=code_of("commands/match.py"),
+        code=code_of("commands/reid/baseline.py"),
     output:
         matches="results/matches/riccardi/{instances}/{session}.parquet",
     log:
@@ -88,7 +88,7 @@ rule match_riccardi:
         mem_mb=1000,
         runtime=5,
     shell:
-        "fruitpipe match --method riccardi --previous {input.previous:q} --current {input.current:q}"
+        "fruitpipe reid baseline --method riccardi --previous {input.previous:q} --current {input.current:q}"
         " --settings {params.settings:q} --out {output.matches:q} 2> {log:q}"
 
 
@@ -99,7 +99,7 @@ rule evaluate_reid:
         previous=_previous_gt_fruits,
         current=lambda wildcards: _gt_fruits(wildcards.session),
         matches="results/matches/{method}/{instances}/{session}.parquet",
-        code=code_of("commands/evaluate_reid.py"),
+        code=code_of("commands/reid/evaluate.py"),
     output:
         metrics="results/metrics/reid/{method}/{instances}/{session}/{level}.csv",
     log:
@@ -113,7 +113,7 @@ rule evaluate_reid:
         mem_mb=2000,
         runtime=5,
     shell:
-        "fruitpipe evaluate-reid --method {wildcards.method} --instances {wildcards.instances}"
+        "fruitpipe reid evaluate --method {wildcards.method} --instances {wildcards.instances}"
         " --session {wildcards.session} --level {wildcards.level} --previous-fruits {input.previous:q}"
         " --current-fruits {input.current:q} --matches {input.matches:q} {params.level_args}"
         " --out {output.metrics:q} 2> {log:q}"
@@ -123,7 +123,7 @@ rule aggregate_reid:
     """All pairs, methods, instance sources and levels in one table, with pooled and averaged rows."""
     input:
         metrics=lambda wildcards: reid_metric_files(),
-        code=code_of("commands/aggregate.py"),
+        code=code_of("commands/reid/aggregate.py"),
     output:
         table="results/reid_metrics.csv",
     log:
@@ -133,4 +133,4 @@ rule aggregate_reid:
         mem_mb=1000,
         runtime=5,
     shell:
-        "fruitpipe aggregate-reid {input.metrics:q} --out {output.table:q} 2> {log:q}"
+        "fruitpipe reid aggregate {input.metrics:q} --out {output.table:q} 2> {log:q}"

@@ -12,7 +12,7 @@ rule report_table:
     """A metrics CSV as an HTML page (the report shows HTML, and offers CSV only as a download)."""
     input:
         table=lambda wildcards: REPORT_TABLES[wildcards.table][0],
-        code=code_of("commands/plot.py"),
+        code=code_of("commands/report/table.py"),
     output:
         page=report("results/report/tables/{table}.html", caption="../workflow/report/table.rst",
                     category="Tables", labels={"table": "{table}"}),
@@ -28,7 +28,7 @@ rule report_table:
         mem_mb=1000,
         runtime=5,
     shell:
-        "fruitpipe plot table --table {input.table:q} --title {params.title:q} --note {params.note:q}"
+        "fruitpipe report table --table {input.table:q} --title {params.title:q} --note {params.note:q}"
         " --out {output.page:q} 2> {log:q}"
 
 
@@ -36,7 +36,7 @@ rule report_reid_radar:
     """Radar of F1p, F1n and mF1 per level and method (pooled pairs)."""
     input:
         metrics="results/reid_metrics.csv",
-        code=code_of("commands/plot.py"),
+        code=code_of("commands/report/reid_radar.py"),
     output:
         png=report("results/report/reid_radar.png", caption="../workflow/report/reid_radar.rst",
                    category="Re-identification", labels={"figure": "radar"}),
@@ -49,7 +49,7 @@ rule report_reid_radar:
         mem_mb=1000,
         runtime=5,
     shell:
-        "fruitpipe plot reid-radar --metrics {input.metrics:q} --settings {params.settings:q}"
+        "fruitpipe report reid-radar --metrics {input.metrics:q} --settings {params.settings:q}"
         " --out {output.png:q} 2> {log:q}"
 
 
@@ -57,7 +57,7 @@ rule report_reid_levels:
     """mF1 against the IoU level per method and instances source, one panel per protocol."""
     input:
         metrics="results/reid_metrics.csv",
-        code=code_of("commands/plot.py"),
+        code=code_of("commands/report/reid_levels.py"),
     output:
         png=report("results/report/reid_levels.png", caption="../workflow/report/reid_levels.rst",
                    category="Re-identification", labels={"figure": "mF1 by level"}),
@@ -70,7 +70,7 @@ rule report_reid_levels:
         mem_mb=1000,
         runtime=5,
     shell:
-        "fruitpipe plot reid-levels --metrics {input.metrics:q} --settings {params.settings:q}"
+        "fruitpipe report reid-levels --metrics {input.metrics:q} --settings {params.settings:q}"
         " --out {output.png:q} 2> {log:q}"
 
 
@@ -78,7 +78,7 @@ rule report_segmentation:
     """Panoptic quality per labelled session and segmenter."""
     input:
         metrics="results/segmentation_metrics.csv",
-        code=code_of("commands/plot.py"),
+        code=code_of("commands/report/segmentation.py"),
     output:
         png=report("results/report/segmentation_pq.png", caption="../workflow/report/segmentation_pq.rst",
                    category="Segmentation", labels={"figure": "PQ per session"}),
@@ -92,7 +92,7 @@ rule report_segmentation:
         mem_mb=1000,
         runtime=5,
     shell:
-        "fruitpipe plot segmentation --metrics {input.metrics:q} --sessions {params.sessions}"
+        "fruitpipe report segmentation --metrics {input.metrics:q} --sessions {params.sessions}"
         " --out {output.png:q} 2> {log:q}"
 
 
@@ -100,7 +100,7 @@ rule report_growth:
     """Radius and ripeness over the season of a seeded sample of tracks."""
     input:
         fruits="results/growth/fruits.csv",
-        code=code_of("commands/plot.py"),
+        code=code_of("commands/report/growth.py"),
     output:
         png=report("results/report/growth_tracks.png", caption="../workflow/report/growth_tracks.rst",
                    category="Growth", labels={"figure": "growth curves"}),
@@ -114,7 +114,7 @@ rule report_growth:
         mem_mb=1000,
         runtime=5,
     shell:
-        "fruitpipe plot growth --fruits {input.fruits:q} --settings {params.settings:q} --seed {params.seed}"
+        "fruitpipe report growth --fruits {input.fruits:q} --settings {params.settings:q} --seed {params.seed}"
         " --out {output.png:q} 2> {log:q}"
 
 
@@ -122,7 +122,7 @@ rule report_fruit_counts:
     """Fruit per session: seen before, new, disappeared, ripe."""
     input:
         weekly="results/growth/weekly.csv",
-        code=code_of("commands/plot.py"),
+        code=code_of("commands/report/weekly.py"),
     output:
         png=report("results/report/fruit_counts.png", caption="../workflow/report/fruit_counts.rst",
                    category="Growth", labels={"figure": "fruit per session"}),
@@ -133,14 +133,14 @@ rule report_fruit_counts:
         mem_mb=1000,
         runtime=5,
     shell:
-        "fruitpipe plot weekly --weekly {input.weekly:q} --out {output.png:q} 2> {log:q}"
+        "fruitpipe report weekly --weekly {input.weekly:q} --out {output.png:q} 2> {log:q}"
 
 
 rule report_matches:
     """Top-down picture of a row section with one pair's match decisions, judged against ground truth."""
     input:
         unpack(report_match_inputs),
-        code=code_of("commands/plot.py"),
+        code=code_of("commands/report/matches.py"),
     output:
         png=report("results/report/matches/{method}/{instances}/{session}.png",
                    caption="../workflow/report/matches.rst", category="Matches between sessions",
@@ -154,7 +154,7 @@ rule report_matches:
         mem_mb=lambda wildcards, input: max(2000, int(4 * input.size_mb)),
         runtime=5,
     shell:
-        "fruitpipe plot matches --previous-fruits {input.previous:q} --current-fruits {input.current:q}"
+        "fruitpipe report matches --previous-fruits {input.previous:q} --current-fruits {input.current:q}"
         " --matches {input.matches:q} --points {input.points:q} --method {wildcards.method}"
         " --instances {wildcards.instances} --session {wildcards.session} {params.options}"
         " --out {output.png:q} 2> {log:q}"

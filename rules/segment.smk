@@ -8,7 +8,7 @@ rule segment_train:
     input:
         train=expand("results/points/{session}.parquet", session=SEGMENT_TRAIN),
         val=expand("results/points/{session}.parquet", session=SEGMENT_VAL),
-        code=code_of("commands/segment.py"),
+        code=code_of("commands/segment/train.py"),
     output:
         model="results/models/segmenter.pt",
         bandwidth="results/metrics/segmentation/bandwidth.csv",
@@ -36,7 +36,7 @@ rule segment_infer:
     input:
         model=rules.segment_train.output.model,
         points="results/points/{session}.parquet",
-        code=code_of("commands/segment.py"),
+        code=code_of("commands/segment/infer.py"),
     output:
         instances="results/instances/minkpanoptic/{session}.parquet",
         fruits="results/fruits/minkpanoptic/{session}.parquet",
@@ -61,7 +61,7 @@ rule segment_baseline_tune:
     """Tune the classical segmenter's rules and DBSCAN on the val rows (Optuna)."""
     input:
         val=expand("results/points/{session}.parquet", session=SEGMENT_VAL or SEGMENT_TRAIN),
-        code=code_of("commands/segment.py"),
+        code=code_of("commands/segment/baseline_tune.py"),
     output:
         params="results/models/classical.json",
         trials="results/metrics/segmentation/classical_trials.csv",
@@ -87,7 +87,7 @@ rule segment_baseline:
     input:
         params=rules.segment_baseline_tune.output.params,
         points="results/points/{session}.parquet",
-        code=code_of("commands/segment.py"),
+        code=code_of("commands/segment/baseline.py"),
     output:
         instances="results/instances/classical/{session}.parquet",
         fruits="results/fruits/classical/{session}.parquet",
@@ -109,7 +109,7 @@ rule segment_evaluate:
         points="results/points/{session}.parquet",
         minkpanoptic="results/instances/minkpanoptic/{session}.parquet",
         classical="results/instances/classical/{session}.parquet",
-        code=code_of("commands/segment.py"),
+        code=code_of("commands/segment/evaluate.py"),
     output:
         metrics="results/metrics/segmentation/{session}.csv",
     log:
@@ -130,7 +130,7 @@ rule segment_metrics:
     """All labelled sessions' segmentation scores in one table."""
     input:
         metrics=expand("results/metrics/segmentation/{session}.csv", session=SEGMENT_SCORED),
-        code=code_of("commands/segment.py"),
+        code=code_of("commands/segment/report.py"),
     output:
         table="results/segmentation_metrics.csv",
     log:

@@ -1,8 +1,8 @@
-"""Every rule tracks exactly the source files its step runs: the ``code`` inputs that
+"""Every rule tracks exactly the source files its action runs: the ``code`` inputs that
 ``code_of()`` (rules/common.smk) derives by walking the imports equal the import closure
-of the entry point and of the step's command module as the standard library's
-``modulefinder`` finds it (function bodies included), and cover every fruitpipe module
-that importing the step loads."""
+of the entry point, of the action's command module and of its stage package as the
+standard library's ``modulefinder`` finds it (function bodies included), and cover every
+fruitpipe module that importing the action loads."""
 
 from __future__ import annotations
 
@@ -20,19 +20,31 @@ import pytest
 from conftest import REPO
 
 PACKAGE = REPO / "src" / "fruitpipe"
-STEP = re.compile(r"\bfruitpipe ([a-z][\w-]*)")
+STEP = re.compile(r"\bfruitpipe ([a-z][\w-]*)(?: ([a-z][\w-]*))?")
 
 
 @cache
 def step_modules() -> dict[str, Path]:
-    """{step name as the CLI spells it: command module file}."""
+    """{stage, or "stage action", as the CLI spells it: command module file}."""
     from fruitpipe import commands
 
     modules = {}
     for info in pkgutil.iter_modules(commands.__path__):
-        module = importlib.import_module(f"fruitpipe.commands.{info.name}")
-        modules[module.NAME] = Path(module.__file__).resolve()
+        stage = importlib.import_module(f"fruitpipe.commands.{info.name}")
+        if not info.ispkg:
+            modules[stage.NAME] = Path(stage.__file__).resolve()
+            continue
+        for action_info in pkgutil.iter_modules(stage.__path__):
+            if not action_info.name.startswith("_"):
+                action = importlib.import_module(f"{stage.__name__}.{action_info.name}")
+                modules[f"{stage.NAME} {action.NAME}"] = Path(action.__file__).resolve()
     return modules
+
+
+def step_closure(module: Path) -> set[Path]:
+    """What a job of the step runs: the entry point, the module and the packages it sits in."""
+    packages = [folder / "__init__.py" for folder in module.parents if folder.is_relative_to(PACKAGE)]
+    return import_closure(PACKAGE / "cli.py", module, *packages)
 
 
 def rules_code(workdir: Path) -> dict[str, tuple[str, set[Path]]]:
@@ -53,7 +65,8 @@ def rules_code(workdir: Path) -> dict[str, tuple[str, set[Path]]]:
             step = STEP.search(rule.shellcmd or "")
             if step:
                 code = getattr(rule.input, "code", [])
-                found[rule.name] = (step.group(1), {Path(p) for p in code})
+                name = step.group(1) if step.group(1) in step_modules() else " ".join(step.groups())
+                found[rule.name] = (name, {Path(p) for p in code})
     return found
 
 
@@ -73,7 +86,7 @@ def test_every_rule_tracks_the_import_closure_of_its_step(tmp_path, monkeypatch)
     assert {"synth", "ingest", "describe", "report_matches", "link_attention"} <= set(rules)
     for rule, (step, code) in rules.items():
         module = step_modules()[step]
-        assert code == import_closure(PACKAGE / "cli.py", module), rule
+        assert code == step_closure(module), rule
 
 
 @pytest.mark.parametrize("step", sorted(step_modules()))
@@ -89,14 +102,15 @@ def test_what_importing_a_step_loads_is_tracked(step):
     )
     proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
     loaded = {Path(p).resolve() for p in json.loads(proc.stdout)}
-    assert loaded <= import_closure(PACKAGE / "cli.py", module)
+    assert loaded <= step_closure(module)
 
 
 def test_describe_tracks_the_matcher_code_it_imports_through_inference():
-    closure = import_closure(PACKAGE / "cli.py", step_modules()["describe"])
+    closure = step_closure(step_modules()["reid describe"])
     assert {
         PACKAGE / "assign.py",
         PACKAGE / "matcher" / "infer.py",
         PACKAGE / "sparse" / "__init__.py",
     } <= closure
-    assert PACKAGE / "commands" / "plot.py" not in closure  # other steps are not a job's code
+    assert PACKAGE / "commands" / "report" / "matches.py" not in closure  # other actions are not a job's code
+    assert PACKAGE / "commands" / "reid" / "match.py" not in closure

@@ -22,6 +22,7 @@ def test_inspection_laz_round_trip(tmp_path):
     assert (
         main(
             [
+                "growth",
                 "inspect",
                 "--points",
                 str(points),
@@ -50,6 +51,7 @@ def test_a_missing_tracks_table_is_a_one_line_error(tmp_path, capsys):
     out = tmp_path / "w1.laz"
     code = main(
         [
+            "growth",
             "inspect",
             "--points",
             str(points),

@@ -1,4 +1,4 @@
-"""``fruitpipe plot ...``: every figure from small hand-made tables, the decisions the match
+"""``fruitpipe report ...``: every figure from small hand-made tables, the decisions the match
 pictures colour, and graceful output when pieces are missing."""
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ SESSIONS = ["week1", "week2", "week3", "week4"]
 
 
 def plot(*args: object) -> int:
-    return main(["plot", *map(str, args)])
+    return main(["report", *map(str, args)])
 
 
 def assert_png(path: Path, min_width: int = 300, min_drawn: float = 0.01) -> np.ndarray:
@@ -187,7 +187,7 @@ def test_a_table_without_a_needed_column_is_a_one_line_error(tmp_path, capsys):
     out = tmp_path / "radar.png"
     assert plot("reid-radar", "--metrics", bad, "--out", out) == 2
     message = capsys.readouterr().err.strip().splitlines()[-1]  # after the step's log lines
-    assert message.startswith(f"fruitpipe plot: error: {bad}: missing columns")
+    assert message.startswith(f"fruitpipe report reid-radar: error: {bad}: missing columns")
     assert not out.exists()
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import re
@@ -23,7 +24,9 @@ from fruitpipe.geometry.register import (
     static_mask,
     transform_error,
 )
+from fruitpipe.geometry.registration_settings import AUTO_SCALES
 from fruitpipe.io.points import PointTable
+from fruitpipe.settings import section_defaults
 
 TOLERANCE_M = 0.002
 TOLERANCE_DEG = 0.1
@@ -301,6 +304,13 @@ def test_settings_are_validated():
         RegistrationSettings(fruit_clearance=-1)
     assert not RegistrationSettings().resolved
     assert FIXED.resolved
+
+
+def test_the_defaults_are_the_schema_defaults_with_every_scale_auto():
+    defaults = section_defaults("registration")
+    assert (defaults.pop("reference"), defaults.pop("transform")) == ("first", "none")  # the workflow's
+    assert dataclasses.asdict(RegistrationSettings()) == defaults | {"seed": 0}
+    assert {name: defaults[name] for name in AUTO_SCALES} == dict.fromkeys(AUTO_SCALES, "auto")
 
 
 # ---------------------------------------------------------------- scales from the scene

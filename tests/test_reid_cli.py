@@ -66,11 +66,11 @@ def run_ok(*argv):
 
 def test_end_to_end(scenes):
     d = scenes
-    run_ok("fruits", d / "w1.parquet", "--out", d / "f1.parquet")
-    run_ok("fruits", d / "w2.parquet", "--out", d / "f2.parquet")
+    run_ok("segment", "fruits", d / "w1.parquet", "--out", d / "f1.parquet")
+    run_ok("segment", "fruits", d / "w2.parquet", "--out", d / "f2.parquet")
     assert read_fruits(d / "f1.parquet")["fruit_id"].tolist() == [1, 2, 3]
     run_ok(
-        "match",
+        "reid",
         "tune-nn",
         "--previous",
         d / "f1.parquet",
@@ -85,7 +85,8 @@ def test_end_to_end(scenes):
     )
     assert json.loads((d / "nn.json").read_text())["threshold"] > 0
     run_ok(
-        "match",
+        "reid",
+        "baseline",
         "--method",
         "nn",
         "--previous",
@@ -101,7 +102,8 @@ def test_end_to_end(scenes):
     assert m["fruit_id"].tolist() == [1, 2, 4] and m["previous_fruit_id"].tolist()[:2] == [1, 2]
     assert pd.isna(m["previous_fruit_id"].iloc[2])
     run_ok(
-        "evaluate-reid",
+        "reid",
+        "evaluate",
         "--method",
         "nn",
         "--instances",
@@ -125,7 +127,8 @@ def test_end_to_end(scenes):
     assert gt.loc[0, "mF1"] == pytest.approx(100.0)
 
     run_ok(
-        "match",
+        "reid",
+        "baseline",
         "--method",
         "riccardi",
         "--previous",
@@ -139,7 +142,8 @@ def test_end_to_end(scenes):
     for mode in ("points", "sphere"):
         out = d / f"p_{mode}.csv"
         run_ok(
-            "evaluate-reid",
+            "reid",
+            "evaluate",
             "--method",
             "riccardi",
             "--instances",
@@ -176,7 +180,8 @@ def test_end_to_end(scenes):
 
     # nearest neighbour on the predictions: p7 -> 1 (CM), p8 -> 2 (CM, it stands for GT2), p9 unmatched (TN).
     run_ok(
-        "match",
+        "reid",
+        "baseline",
         "--method",
         "nn",
         "--previous",
@@ -189,7 +194,8 @@ def test_end_to_end(scenes):
         d / "m_nn_pred.parquet",
     )
     run_ok(
-        "evaluate-reid",
+        "reid",
+        "evaluate",
         "--method",
         "nn",
         "--instances",
@@ -223,7 +229,7 @@ def test_end_to_end(scenes):
         0,
     ]  # GT4 had no predecessor
 
-    run_ok("aggregate-reid", d / "gt.csv", outputs[0], "--out", d / "all.csv")
+    run_ok("reid", "aggregate", d / "gt.csv", outputs[0], "--out", d / "all.csv")
     table = pd.read_csv(d / "all.csv", dtype={"level": str})
     assert list(table.columns) == ROW_COLUMNS
     assert set(table["level"]) == {"GT", "0.10", "avg"}
@@ -235,8 +241,9 @@ def one_error_line(capsys, argv, *expected):
     assert main([str(a) for a in argv]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     errors = [line for line in lines if ": error: " in line]
+    command = " ".join(map(str, argv[:2]))  # every stage here has actions
     assert (
-        len(errors) == 1 and errors[0] == lines[-1] and errors[0].startswith(f"fruitpipe {argv[0]}: error: ")
+        len(errors) == 1 and errors[0] == lines[-1] and errors[0].startswith(f"fruitpipe {command}: error: ")
     )
     err = errors[0]
     for text in expected:
@@ -248,14 +255,17 @@ def test_bad_inputs(scenes, capsys, tmp_path):
     d = scenes
     unlabelled = tmp_path / "u.parquet"
     write_points(unlabelled, PointTable(np.zeros((3, 3)), np.zeros((3, 3), np.uint8)))
-    one_error_line(capsys, ["fruits", unlabelled, "--out", d / "x.parquet"], unlabelled, "no instance column")
+    one_error_line(
+        capsys, ["segment", "fruits", unlabelled, "--out", d / "x.parquet"], unlabelled, "no instance column"
+    )
     assert not (d / "x.parquet").exists()
-    run_ok("fruits", d / "w1.parquet", "--out", d / "f1.parquet")
-    run_ok("fruits", d / "w2.parquet", "--out", d / "f2.parquet")
+    run_ok("segment", "fruits", d / "w1.parquet", "--out", d / "f1.parquet")
+    run_ok("segment", "fruits", d / "w2.parquet", "--out", d / "f2.parquet")
     one_error_line(
         capsys,
         [
-            "match",
+            "reid",
+            "baseline",
             "--method",
             "nn",
             "--previous",
@@ -272,7 +282,8 @@ def test_bad_inputs(scenes, capsys, tmp_path):
     one_error_line(
         capsys,
         [
-            "match",
+            "reid",
+            "baseline",
             "--method",
             "nn",
             "--previous",
@@ -289,7 +300,8 @@ def test_bad_inputs(scenes, capsys, tmp_path):
     one_error_line(
         capsys,
         [
-            "match",
+            "reid",
+            "baseline",
             "--method",
             "riccardi",
             "--previous",
@@ -305,7 +317,8 @@ def test_bad_inputs(scenes, capsys, tmp_path):
     one_error_line(
         capsys,
         [
-            "match",
+            "reid",
+            "baseline",
             "--method",
             "riccardi",
             "--settings",
@@ -321,7 +334,8 @@ def test_bad_inputs(scenes, capsys, tmp_path):
     )
     assert not (d / "m.parquet").exists()
     run_ok(
-        "match",
+        "reid",
+        "baseline",
         "--method",
         "nn",
         "--threshold",
@@ -334,7 +348,8 @@ def test_bad_inputs(scenes, capsys, tmp_path):
         d / "m.parquet",
     )
     common = [
-        "evaluate-reid",
+        "reid",
+        "evaluate",
         "--method",
         "nn",
         "--instances",
@@ -371,7 +386,8 @@ def test_bad_inputs(scenes, capsys, tmp_path):
     short = tmp_path / "short.parquet"
     write_instances(short, np.zeros(5, np.uint32), np.zeros(5, np.float32))
     run_ok(
-        "match",
+        "reid",
+        "baseline",
         "--method",
         "nn",
         "--threshold",
@@ -406,7 +422,7 @@ def test_bad_inputs(scenes, capsys, tmp_path):
     assert not (d / "e.csv").exists()
     junk = tmp_path / "junk.csv"
     junk.write_text("a,b\n1,2\n")
-    one_error_line(capsys, ["aggregate-reid", junk, "--out", d / "agg.csv"], junk, "missing columns")
+    one_error_line(capsys, ["reid", "aggregate", junk, "--out", d / "agg.csv"], junk, "missing columns")
     assert not (d / "agg.csv").exists()
 
 
@@ -414,11 +430,11 @@ def test_empty_sessions_through_the_cli(tmp_path):
     d = tmp_path
     session(d / "w1.parquet", [(1, [0, 0, 0])])
     session(d / "w2.parquet", [])  # labelled, but no fruit left
-    run_ok("fruits", d / "w1.parquet", "--out", d / "f1.parquet")
-    run_ok("fruits", d / "w2.parquet", "--out", d / "f2.parquet")
+    run_ok("segment", "fruits", d / "w1.parquet", "--out", d / "f1.parquet")
+    run_ok("segment", "fruits", d / "w2.parquet", "--out", d / "f2.parquet")
     assert len(read_fruits(d / "f2.parquet")) == 0
     run_ok(
-        "match",
+        "reid",
         "tune-nn",
         "--previous",
         d / "f2.parquet",
@@ -433,7 +449,8 @@ def test_empty_sessions_through_the_cli(tmp_path):
     )
     for method, extra in (("nn", ["--threshold-file", d / "nn.json"]), ("riccardi", [])):
         run_ok(
-            "match",
+            "reid",
+            "baseline",
             "--method",
             method,
             "--previous",
@@ -446,7 +463,8 @@ def test_empty_sessions_through_the_cli(tmp_path):
         )
         assert len(read_matches(d / f"{method}.parquet")) == 0
         run_ok(
-            "evaluate-reid",
+            "reid",
+            "evaluate",
             "--method",
             method,
             "--instances",

@@ -252,6 +252,7 @@ def test_cli_train_describe_match(tmp_path):
         assert (
             main(
                 [
+                    "reid",
                     "describe",
                     "--points",
                     paths[name][0],
@@ -299,6 +300,7 @@ def test_cli_errors_name_the_file(tmp_path, capsys):
     bogus.write_text("not a model")
     code = main(
         [
+            "reid",
             "describe",
             "--points",
             str(tmp_path / "p.parquet"),

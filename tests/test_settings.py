@@ -113,7 +113,7 @@ def test_build_casts_integers_of_float_fields():
 
 
 def test_a_step_by_hand_refuses_a_mistyped_key(tmp_path, capsys):
-    argv = ["growth", "--session", "a", "--date", "2024-01-01", "--fruits", "f", "--points", "p"]
+    argv = ["growth", "tables", "--session", "a", "--date", "2024-01-01", "--fruits", "f", "--points", "p"]
     argv += ["--method", "nn", "--instances-name", "ground_truth", "--out-dir", str(tmp_path / "out")]
     assert main([*argv, "--settings", json.dumps({"growth": {"max_gaps": 2}})]) == 2
     err = capsys.readouterr().err

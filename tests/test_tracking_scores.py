@@ -35,7 +35,7 @@ SESSIONS = ["w1", "w2", "w3"]
 
 
 def write_season(tmp_path, links=LINKS, predicted=True):
-    """Point, fruit, instance and link files of the season; returns the `fruitpipe tracking` argv."""
+    """Point, fruit, instance and link files of the season; returns the `fruitpipe growth tracking` argv."""
     argv = {"--points": [], "--fruits": [], "--instances": []}
     for session in SESSIONS:
         labels = PREDICTED[session] if predicted else GT_LABELS
@@ -55,7 +55,17 @@ def write_season(tmp_path, links=LINKS, predicted=True):
     if not predicted:
         del argv["--instances"]
     out = tmp_path / "tracking.csv"
-    args = ["tracking", "--session", *SESSIONS, "--instances-name", "seg", "--method", "m", *link_files]
+    args = [
+        "growth",
+        "tracking",
+        "--session",
+        *SESSIONS,
+        "--instances-name",
+        "seg",
+        "--method",
+        "m",
+        *link_files,
+    ]
     for flag, files in argv.items():
         args += [flag, *files]
     return [str(a) for a in [*args, "--out", out]], out

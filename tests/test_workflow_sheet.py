@@ -144,7 +144,7 @@ print("HELPERS=" + json.dumps(dict(
     label_inputs={{
         s: [str(p) for p in labels_inputs(type("W", (), {{"session": s}}))] for s in SESSIONS.index
     }},
-    code=code_of("commands/fruits.py"),
+    code=code_of("commands/segment/fruits.py"),
 )))
 """
 
@@ -184,6 +184,7 @@ def test_helpers_order_and_pair_sessions(tmp_path):
     assert got["label_inputs"]["a1"] == ["w1.labels.parquet"] and got["label_inputs"]["a2"] == []
     # the entry point, the step and what they import (packages' __init__ included), sorted
     code = [str(Path(p).relative_to(REPO / "src/fruitpipe")) for p in got["code"]]
-    assert code == sorted(code) and "commands/plot.py" not in code
-    expected = ["__init__.py", "cli.py", "commands/__init__.py", "commands/fruits.py", "errors.py", "log.py"]
+    assert code == sorted(code) and "commands/report/matches.py" not in code
+    expected = ["__init__.py", "cli.py", "commands/__init__.py", "commands/segment/__init__.py"]
+    expected += ["commands/segment/fruits.py", "errors.py", "log.py"]
     assert set(expected + ["io/__init__.py", "io/fruits.py", "io/points.py", "io/atomic.py"]) <= set(code)

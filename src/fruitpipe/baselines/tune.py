@@ -105,7 +105,7 @@ def tune_threshold(
 
 
 def read_threshold(path: Path) -> float:
-    """The epsilon of a threshold file that ``fruitpipe match tune-nn`` wrote (JSON, key ``threshold``)."""
+    """The epsilon of a threshold file that ``fruitpipe reid tune-nn`` wrote (JSON, key ``threshold``)."""
     if not path.exists():
         raise input_error(path, "no such file")
     try:

@@ -1,4 +1,4 @@
-"""``fruitpipe fruits POINTS --out FRUITS``: the ground-truth fruit table of a labelled session."""
+"""``fruitpipe segment fruits POINTS --out FRUITS``: the ground-truth fruit table of a labelled session."""
 
 from __future__ import annotations
 

@@ -1,9 +1,9 @@
-"""``fruitpipe match``: link the fruit of a session to the previous session's with a baseline.
+"""``fruitpipe reid baseline``: link the fruit of a session to the previous session's with a baseline.
 
-``fruitpipe match --method nn|riccardi --previous PREV --current CUR --out MATCHES``
-writes the matches table; ``fruitpipe match tune-nn`` tunes the nearest-neighbour
-threshold with Optuna on the training pair(s) and writes it as JSON for ``--threshold-file``.
-Knobs come as ``--settings`` (config layout: ``baselines.riccardi``, ``baselines.nn``).
+``fruitpipe reid baseline --method nn|riccardi --previous PREV --current CUR --out MATCHES``
+writes the matches table. ``nn`` takes its threshold from ``--threshold-file`` (written by
+``fruitpipe reid tune-nn``) or ``--threshold``; ``riccardi`` its knobs from ``--settings``
+(config layout, ``baselines.riccardi``).
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ from fruitpipe.settings import add_settings_argument
 if TYPE_CHECKING:
     from fruitpipe.baselines.riccardi import RiccardiParams
 
-NAME = "match"
-HELP = "match current fruit to previous fruit (baselines nn, riccardi); 'match tune-nn' tunes nn"
+NAME = "baseline"
+HELP = "match current fruit to previous fruit with a baseline (nn, riccardi)"
 METHODS = ("nn", "riccardi")
 
 
@@ -27,32 +27,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--current", help="current session's fruit table (ground truth or predicted)")
     parser.add_argument("--out", help="matches table to write")
     nn = parser.add_argument_group("nearest neighbour (one of)")
-    nn.add_argument("--threshold-file", help="JSON written by 'fruitpipe match tune-nn'")
+    nn.add_argument("--threshold-file", help="JSON written by 'fruitpipe reid tune-nn'")
     nn.add_argument("--threshold", type=float, help="epsilon in metres")
     add_settings_argument(parser.add_argument_group("riccardi"), "baselines.riccardi")
-    sub = parser.add_subparsers(dest="action", metavar="ACTION")
-    tune = sub.add_parser(
-        "tune-nn", help="tune the nearest-neighbour threshold with Optuna on training pairs"
-    )
-    tune.add_argument(
-        "--previous", nargs="+", required=True, help="previous fruit table of each training pair"
-    )
-    tune.add_argument("--current", nargs="+", required=True, help="current fruit table of each training pair")
-    tune.add_argument(
-        "--storage", required=True, help="SQLite file holding the Optuna study (reused by re-runs)"
-    )
-    add_settings_argument(tune, "baselines.nn")
-    tune.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
-    tune.add_argument("--out", required=True, help="JSON file with the chosen threshold")
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.action == "tune-nn":
-        return _tune(args)
-    return _match(args)
-
-
-def _match(args: argparse.Namespace) -> int:
     from fruitpipe.errors import FruitpipeError
     from fruitpipe.io.fruits import read_fruits
     from fruitpipe.io.matches import write_matches
@@ -117,48 +97,5 @@ def _riccardi_params(args: argparse.Namespace) -> RiccardiParams:
     from fruitpipe.baselines.riccardi import RiccardiParams
     from fruitpipe.settings import build, read_settings
 
-    section = read_settings(args.settings, "match riccardi")["baselines"]["riccardi"]
+    section = read_settings(args.settings, "reid baseline")["baselines"]["riccardi"]
     return build(RiccardiParams, section, "baselines.riccardi")
-
-
-def _tune(args: argparse.Namespace) -> int:
-    import json
-    from pathlib import Path
-
-    from fruitpipe.baselines.tune import tune_threshold
-    from fruitpipe.errors import FruitpipeError
-    from fruitpipe.io.atomic import atomic_path
-    from fruitpipe.io.fruits import read_fruits
-    from fruitpipe.log import timed
-    from fruitpipe.settings import read_settings
-
-    nn = read_settings(args.settings, "match tune-nn")["baselines"]["nn"]
-    if len(args.previous) != len(args.current):
-        raise FruitpipeError(
-            f"--previous lists {len(args.previous)} tables but --current lists "
-            f"{len(args.current)}; give one of each per training pair"
-        )
-    pairs = [(read_fruits(p), read_fruits(c)) for p, c in zip(args.previous, args.current)]
-    with timed(f"tuning the nearest-neighbour threshold on {len(pairs)} training pair(s)"):
-        try:
-            result = tune_threshold(
-                pairs,
-                Path(args.storage),
-                low=nn["low"],
-                high=nn["high"],
-                n_trials=nn["trials"],
-                seed=args.seed,
-            )
-        except ValueError as exc:
-            raise FruitpipeError(str(exc)) from exc
-    record = {
-        "threshold": result.threshold,
-        "mF1": result.mF1,
-        "trials": result.n_trials,
-        "study": result.study_name,
-        "storage": str(args.storage),
-        "pairs": [{"previous": p, "current": c} for p, c in zip(args.previous, args.current)],
-    }
-    with atomic_path(args.out) as tmp:
-        tmp.write_text(json.dumps(record, indent=2) + "\n")
-    return 0

@@ -1,4 +1,4 @@
-"""``fruitpipe evaluate-reid``: re-identification scores of one session pair at one level.
+"""``fruitpipe reid evaluate``: re-identification scores of one session pair at one level.
 
 Level ``GT``: the current side is the ground-truth fruit (matches were computed on them).
 Level tau (e.g. ``0.10``): the current side is a segmenter's predicted fruit, tied to the
@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 
 from fruitpipe.settings import add_settings_argument
 
-NAME = "evaluate-reid"
+NAME = "evaluate"
 HELP = "score one session pair's matches at one level (GT or an IoU threshold)"
 
 
@@ -74,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.metrics.reid import evaluate_ground_truth, evaluate_predicted
     from fruitpipe.settings import read_settings
 
-    args.iou_mode = read_settings(args.settings, "evaluate-reid")["reid_eval"]["iou_mode"]
+    args.iou_mode = read_settings(args.settings, "reid evaluate")["reid_eval"]["iou_mode"]
     tau = parse_level(args.level)
     previous = read_fruits(args.previous_fruits)
     current_gt = read_fruits(args.current_fruits)

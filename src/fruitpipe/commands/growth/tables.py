@@ -1,4 +1,4 @@
-"""``fruitpipe growth``: season-long fruit tracks and the CSV growth tables."""
+"""``fruitpipe growth tables``: season-long fruit tracks and the CSV growth tables."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 
 from fruitpipe.settings import add_settings_argument
 
-NAME = "growth"
+NAME = "tables"
 HELP = "chain per-pair matches into tracks and write fruits.csv, weekly.csv, observations.csv"
 
 
@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.log import timed
     from fruitpipe.settings import build, read_settings
 
-    growth = read_settings(args.settings, "growth")["growth"]
+    growth = read_settings(args.settings, "growth tables")["growth"]
     rule = build(GapRule, {key: growth[key] for key in ("max_gap", "gap_distance")}, "growth")
     n = len(args.session)
     instances = args.instances or [None] * n

@@ -1,6 +1,6 @@
-"""``fruitpipe describe``: one learned descriptor per fruit of a session.
+"""``fruitpipe reid describe``: one learned descriptor per fruit of a session.
 
-``fruitpipe describe --points POINTS --fruits FRUITS --model MODEL --out DESCRIPTORS``
+``fruitpipe reid describe --points POINTS --fruits FRUITS --model MODEL --out DESCRIPTORS``
 cuts each fruit's support cloud from the session's points (radius and voxel size as the
 model was trained) and encodes it with the model's sparse-conv encoder; the fruit's
 centre and summary (size, point count, mean colour) are copied alongside.

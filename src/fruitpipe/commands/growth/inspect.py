@@ -1,4 +1,4 @@
-"""``fruitpipe inspect``: a LAZ of one session coloured-by-able by semantic, instance, track."""
+"""``fruitpipe growth inspect``: a LAZ of one session coloured-by-able by semantic, instance, track."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""``fruitpipe tracking``: score season-long tracks of each matcher against ground truth."""
+"""``fruitpipe growth tracking``: score season-long tracks of each matcher against ground truth."""
 
 from __future__ import annotations
 
@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.metrics.tracking import Frame, score_tracks, trackeval_scores
     from fruitpipe.settings import build, read_settings
 
-    growth = read_settings(args.settings, "tracking")["growth"]
+    growth = read_settings(args.settings, "growth tracking")["growth"]
     tau = float(growth["tracking_tau"])
     rule = build(GapRule, {key: growth[key] for key in ("max_gap", "gap_distance")}, "growth")
     sessions = args.session

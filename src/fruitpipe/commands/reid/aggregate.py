@@ -1,4 +1,4 @@
-"""``fruitpipe aggregate-reid``: collect per-pair, per-level scores into ``results/reid_metrics.csv``.
+"""``fruitpipe reid aggregate``: collect per-pair, per-level scores into ``results/reid_metrics.csv``.
 
 Adds, per method, instances source, level and protocol, a ``session = all`` row (counts
 summed over the pairs, F1 from the pooled counts), and per method, instances source,
@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import argparse
 
-NAME = "aggregate-reid"
+NAME = "aggregate"
 HELP = "gather per-level re-identification CSVs into one table with pooled and averaged rows"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("inputs", nargs="+", help="per-level CSVs written by 'fruitpipe evaluate-reid'")
+    parser.add_argument("inputs", nargs="+", help="per-level CSVs written by 'fruitpipe reid evaluate'")
     parser.add_argument("--out", required=True, help="table to write (results/reid_metrics.csv)")
 
 

@@ -1,12 +1,10 @@
-"""``fruitpipe reid train|match``: train the learned matcher; match a session pair with it.
+"""``fruitpipe reid train``: train encoder and matcher on labelled session pairs.
 
 ``fruitpipe reid train --previous-points P.. --previous-fruits F.. --current-points P..
---current-fruits F.. --out MODEL`` trains encoder and matcher on the given labelled pairs
-(ground-truth fruit), split 80/20 along the row, and keeps the best validation mF1.
-``fruitpipe reid match --model MODEL --previous DESC --current DESC --out MATCHES``
-links the current session's fruit to the previous session's (method ``attention``).
-The hyper-parameters come as ``--settings`` (config layout, section ``reid``: support,
-matcher, train, augment); missing ones take the config schema's defaults.
+--current-fruits F.. --out MODEL`` trains on the given pairs (ground-truth fruit), split
+80/20 along the row, and keeps the best validation mF1. The hyper-parameters come as
+``--settings`` (config layout, section ``matcher``: support, network, train, augment);
+missing ones take the config schema's defaults.
 """
 
 from __future__ import annotations
@@ -16,38 +14,29 @@ import dataclasses
 
 from fruitpipe.settings import add_settings_argument
 
-NAME = "reid"
-HELP = "learned re-identification: 'reid train' trains the matcher, 'reid match' links a session pair"
+NAME = "train"
+HELP = "train encoder + matcher on labelled session pairs"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    sub = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
-    train = sub.add_parser("train", help="train encoder + matcher on labelled session pairs")
     for side in ("previous", "current"):
-        train.add_argument(
+        parser.add_argument(
             f"--{side}-points",
             nargs="+",
             required=True,
             help=f"{side} session's point table, one per training pair",
         )
-        train.add_argument(
+        parser.add_argument(
             f"--{side}-fruits",
             nargs="+",
             required=True,
             help=f"{side} session's ground-truth fruit table, one per training pair",
         )
-    train.add_argument("--out", required=True, help="model file to write (results/models/matcher.pt)")
-    train.add_argument("--summary", help="JSON file with the validation figures of the run")
-    train.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
-    add_settings_argument(train, "reid (support, matcher, train, augment)")
-    train.add_argument("--train-seed", type=int, default=0, help="seed of the training (default 0)")
-
-    match = sub.add_parser("match", help="match a session to the previous one with the trained matcher")
-    match.add_argument("--model", required=True, help="trained model (results/models/matcher.pt)")
-    match.add_argument("--previous", required=True, help="previous session's descriptor table")
-    match.add_argument("--current", required=True, help="current session's descriptor table")
-    match.add_argument("--out", required=True, help="matches table to write")
-    match.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    parser.add_argument("--out", required=True, help="model file to write (results/models/matcher.pt)")
+    parser.add_argument("--summary", help="JSON file with the validation figures of the run")
+    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    add_settings_argument(parser, "reid (support, matcher, train, augment)")
+    parser.add_argument("--train-seed", type=int, default=0, help="seed of the training (default 0)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -57,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     if args.threads < 1:
         raise FruitpipeError(f"--threads must be >= 1, got {args.threads}")
     configure_torch(args.threads)
-    return _train(args) if args.action == "train" else _match(args)
+    return _train(args)
 
 
 def _settings(args: argparse.Namespace):
@@ -145,45 +134,4 @@ def _train(args: argparse.Namespace) -> int:
         }
         with atomic_path(args.summary) as tmp:
             tmp.write_text(json.dumps(record, indent=2) + "\n")
-    return 0
-
-
-def _match(args: argparse.Namespace) -> int:
-    from fruitpipe.io.matches import matches_frame, write_matches
-    from fruitpipe.log import log, timed
-    from fruitpipe.matcher.descriptors import read_descriptors
-    from fruitpipe.matcher.infer import chosen_ids, match
-    from fruitpipe.matcher.model import load_model
-
-    model, _ = load_model(args.model)
-    previous = read_descriptors(args.previous)
-    current = read_descriptors(args.current)
-    for path, table in ((args.previous, previous), (args.current, current)):
-        if len(table) and table.descriptors.shape[1] != model.matcher.config.descriptor_dim:
-            from fruitpipe.errors import input_error
-
-            raise input_error(
-                path,
-                f"descriptors have {table.descriptors.shape[1]} values, the model "
-                f"expects {model.matcher.config.descriptor_dim} (describe with this model)",
-            )
-    with timed(f"attention matching of {len(current)} to {len(previous)} fruit"):
-        choice, probability = match(
-            model,
-            current.descriptors,
-            current.centres,
-            previous.descriptors,
-            previous.centres,
-            current.summary,
-            previous.summary,
-        )
-    prev_ids = chosen_ids(choice, previous.fruit_id).astype(float)
-    prev_ids[prev_ids == 0] = -1
-    matches = matches_frame(current.fruit_id, prev_ids, probability)
-    write_matches(
-        args.out,
-        matches,
-        {"method": "attention", "model": args.model, "previous": args.previous, "current": args.current},
-    )
-    log.info("%d of %d fruit matched, written to %s", int((prev_ids >= 0).sum()), len(matches), args.out)
     return 0

@@ -1,0 +1,50 @@
+"""``fruitpipe segment infer``: segment a whole row with the trained network.
+
+Tiles and stitching come from the selected preset's ``infer`` block in ``--settings``
+(they may change without retraining); the mean-shift bandwidth is the checkpoint's.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from fruitpipe.segment.predictions import add_prediction_outputs
+from fruitpipe.settings import add_settings_argument
+
+NAME = "infer"
+HELP = "segment a whole row with the trained network"
+INFER_OVERRIDES = ("tile_width", "tile_overlap", "seam_margin", "min_cluster_points")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--model", required=True)
+    parser.add_argument("--points", required=True)
+    add_settings_argument(parser, "segment.preset, segment.presets (the preset's infer block)")
+    parser.add_argument("--threads", type=int, default=1)
+    add_prediction_outputs(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from fruitpipe.io.points import read_points
+    from fruitpipe.log import log, timed
+    from fruitpipe.segment.infer import segment_row
+    from fruitpipe.segment.predictions import write_predictions
+    from fruitpipe.segment.settings import select_preset
+    from fruitpipe.segment.train import load_checkpoint
+    from fruitpipe.settings import read_settings
+    from fruitpipe.torch_setup import configure_torch
+
+    configure_torch(args.threads)
+    net, cfg, bandwidth = load_checkpoint(args.model)
+    _, preset = select_preset(read_settings(args.settings, "segment infer")["segment"])
+    # Tiles and stitching come from the settings (they may change without retraining); the
+    # mean-shift bandwidth is the one the checkpoint's validation chose.
+    infer = dataclasses.replace(cfg.infer, **{key: preset["infer"][key] for key in INFER_OVERRIDES})
+    points = read_points(args.points)
+    with timed(f"segmenting {len(points)} points"):
+        pred = segment_row(net, points.xyz, points.rgb, infer, bandwidth)
+    log.info("network %.2f s, clustering %.2f s", pred.network_seconds, pred.clustering_seconds)
+    write_predictions(args, points, pred.instance, pred.confidence, {"bandwidth": str(bandwidth)})
+    return 0

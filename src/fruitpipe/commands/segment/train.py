@@ -1,0 +1,68 @@
+"""``fruitpipe segment train``: fit the sparse U-Net on train sessions, select it on val sessions.
+
+Reads the selected preset and ``segment.evaluate`` from ``--settings``; writes the kept
+checkpoint and the table of the mean-shift bandwidth grid on val.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from fruitpipe.settings import add_settings_argument
+
+NAME = "train"
+HELP = "train the network (train sessions) and select it (val sessions)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--train", nargs="+", required=True, help="point tables of the train sessions")
+    parser.add_argument("--val", nargs="*", default=[], help="point tables of the val sessions")
+    add_settings_argument(parser, "segment.preset, segment.presets, segment.evaluate")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--out", required=True, help="checkpoint to write (results/models/segmenter.pt)")
+    parser.add_argument("--bandwidth-table", required=True, help="CSV of the bandwidth grid on val")
+
+
+def run(args: argparse.Namespace) -> int:
+    import pandas as pd
+    import torch
+
+    from fruitpipe.io.atomic import atomic_path
+    from fruitpipe.log import log, timed
+    from fruitpipe.segment.predictions import labelled_points
+    from fruitpipe.segment.settings import segment_config, select_preset
+    from fruitpipe.segment.train import train_segmenter
+    from fruitpipe.settings import read_settings
+    from fruitpipe.torch_setup import configure_torch
+
+    section = read_settings(args.settings, "segment train")["segment"]
+    name, preset = select_preset(section)
+    cfg = segment_config(preset, f"segment.presets.{name}")
+    cfg.train.seed = args.seed
+    configure_torch(args.threads)
+    train = [labelled_points(p) for p in args.train]
+    val = [labelled_points(p) for p in args.val]
+    with timed(f"training on {len(train)} session(s), validating on {len(val)}"):
+        result = train_segmenter(train, val, cfg, section["evaluate"]["min_points"])
+    log.info(
+        "kept epoch %d (val fruit PQ %.2f), bandwidth %.4g m, %.1f s",
+        result.epoch,
+        result.val_fruit_pq,
+        result.bandwidth,
+        result.seconds,
+    )
+    with atomic_path(args.out) as tmp:
+        torch.save(result.checkpoint(), tmp)
+    for row in result.bandwidth_table:  # timings go to the log: the table must repeat byte for byte
+        log.info(
+            "bandwidth %.4g m: fruit PQ %.2f, clustering %.2f s",
+            row["bandwidth"],
+            row["PQ"],
+            row["clustering_seconds"],
+        )
+    with atomic_path(args.bandwidth_table) as tmp:
+        pd.DataFrame(result.bandwidth_table, columns=["bandwidth", "PQ", "SQ", "RQ", "PQ_average"]).to_csv(
+            tmp, index=False, float_format="%.6g"
+        )
+    return 0
