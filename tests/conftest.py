@@ -42,6 +42,11 @@ def fruitpipe_cli(*args: str | os.PathLike, cwd: Path | None = None) -> subproce
     )
 
 
+def snakemake_command(workdir: Path) -> list[str]:
+    """This environment's Snakemake on the repository's Snakefile, run in ``workdir``."""
+    return [str(BIN_DIR / "snakemake"), "--snakefile", str(REPO / "Snakefile"), "--directory", str(workdir)]
+
+
 def run_snakemake(
     workdir: Path,
     *args: str | os.PathLike,
@@ -54,16 +59,7 @@ def run_snakemake(
     ``config`` becomes ``--config key=value ...``, placed last because the option takes
     every word after it.
     """
-    command = [
-        str(BIN_DIR / "snakemake"),
-        "--snakefile",
-        str(REPO / "Snakefile"),
-        "--directory",
-        str(workdir),
-        "--cores",
-        "2",
-        "--show-failed-logs",
-    ]
+    command = [*snakemake_command(workdir), "--cores", "2", "--show-failed-logs"]
     if (workdir / "config.yaml").exists():
         command.append(f"--configfile={workdir / 'config.yaml'}")
     command += [str(a) for a in args]

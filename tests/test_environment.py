@@ -8,7 +8,7 @@ import os
 import subprocess
 from pathlib import Path
 
-from conftest import BIN_DIR, REPO, read_sheet, write_config
+from conftest import read_sheet, snakemake_command, write_config
 
 SYSTEM_PATH = os.pathsep.join(p for p in ("/usr/local/bin", "/usr/bin", "/bin") if Path(p).is_dir())
 
@@ -16,14 +16,8 @@ SYSTEM_PATH = os.pathsep.join(p for p in ("/usr/local/bin", "/usr/bin", "/bin") 
 def snakemake_without_environment(workdir: Path, *args: str) -> subprocess.CompletedProcess:
     """``BIN_DIR/snakemake`` as a user who did not activate the environment runs it."""
     assert not any(Path(p, "fruitpipe").exists() for p in SYSTEM_PATH.split(os.pathsep))
-    command = [
-        str(BIN_DIR / "snakemake"),
-        "--snakefile",
-        str(REPO / "Snakefile"),
-        "--directory",
-        str(workdir),
-    ]
-    command += ["--cores", "1", f"--configfile={workdir / 'config.yaml'}", "--show-failed-logs", *args]
+    command = [*snakemake_command(workdir), "--cores", "1", f"--configfile={workdir / 'config.yaml'}"]
+    command += ["--show-failed-logs", *args]
     env = {key: value for key, value in os.environ.items() if key != "VIRTUAL_ENV"}
     env["PATH"] = SYSTEM_PATH
     return subprocess.run(command, capture_output=True, text=True, env=env, timeout=600, check=False)

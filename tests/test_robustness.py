@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import BIN_DIR, REPO, read_sheet, run_snakemake, workflow_products, write_config
+from conftest import BIN_DIR, read_sheet, run_snakemake, snakemake_command, workflow_products, write_config
 from plyfile import PlyData, PlyElement
 
 from fruitpipe.io.fruits import read_fruits
@@ -156,11 +156,7 @@ def snakemake_until(workdir: Path, rule: str, marker: str, timeout: float = 600)
     """
     run_snakemake(workdir, "--unlock")
     command = [
-        str(BIN_DIR / "snakemake"),
-        "--snakefile",
-        str(REPO / "Snakefile"),
-        "--directory",
-        str(workdir),
+        *snakemake_command(workdir),
         "--cores",
         "2",
         f"--configfile={workdir / 'config.yaml'}",
