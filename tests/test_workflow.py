@@ -10,8 +10,10 @@ default target (``all``) also trains the models, which the stages' own tests siz
 
 from __future__ import annotations
 
+import json
 import os
 import re
+import shlex
 import time
 from pathlib import Path
 
@@ -69,10 +71,12 @@ def test_synth_rule_writes_exactly_the_sheets_files(season_run):
     workdir, first = season_run["workdir"], season_run["first"]
     named = [v for column in ("scan", "labels") for v in first[column] if v not in ("", "embedded")]
     assert named and all((workdir / p).is_file() for p in named)
-    assert (
-        "fruitpipe synth --preset tiny --seed 0 --set row_length=0.4 --out-dir results/tiny"
-        in season_run["output"]
-    )
+    line = next(text for text in season_run["output"].splitlines() if "fruitpipe synth --settings" in text)
+    words = shlex.split(line.split(" 2> ")[0])
+    settings = json.loads(words[words.index("--settings") + 1])
+    assert settings["seed"] == 0 and settings["synth"]["preset"] == "tiny"
+    assert settings["synth"]["overrides"] == {"row_length": 0.4}
+    assert words[words.index("--out-dir") + 1] == "results/tiny"
     assert (workdir / "results/logs/synth/season.log").is_file()
     assert (workdir / "results/benchmarks/synth/season.tsv").is_file()
 
