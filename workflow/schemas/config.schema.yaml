@@ -413,9 +413,11 @@ properties:
         uniqueItems: true
         default: [nn, riccardi, attention]
       instances:
-        description: Current-side fruit - ground_truth and/or segmenters.
+        description: >
+          Current-side fruit - ground_truth and/or instance sources (minkpanoptic, classical,
+          or any folder of results/instances/ and results/fruits/ written outside the workflow).
         type: array
-        items: {enum: [ground_truth, minkpanoptic, classical]}
+        items: {type: string, pattern: "^[A-Za-z0-9_-]+$"}
         minItems: 1
         uniqueItems: true
         default: [ground_truth, minkpanoptic, classical]
@@ -491,8 +493,9 @@ properties:
         enum: [nn, riccardi, attention]
         default: attention
       instances:
-        description: Fruit source - a segmenter's name, or ground_truth.
-        enum: [ground_truth, minkpanoptic, classical]
+        description: Fruit source - ground_truth or an instance source's name (see reid_eval.instances).
+        type: string
+        pattern: "^[A-Za-z0-9_-]+$"
         default: minkpanoptic
       max_gap:
         description: Sessions a fruit may be missed and keep its track.
@@ -540,7 +543,7 @@ properties:
       match_instances:
         description: Instance sources with match pictures (null = reid_eval.instances).
         type: [array, "null"]
-        items: {enum: [ground_truth, minkpanoptic, classical]}
+        items: {type: string, pattern: "^[A-Za-z0-9_-]+$"}
         default: null
       section_start:
         description: x where the match pictures' row section starts (m); null = the row's start.
