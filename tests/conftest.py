@@ -31,6 +31,16 @@ TINY_SEED = 0
 TEST_SIZES = {"baselines": {"nn": {"trials": 8}}, "segment": {"preset": "tiny"}}
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Run the SLURM tests last.
+
+    They install Debian's SLURM client and stop its controller afterwards. From then on,
+    every Snakemake start waits about 9 s: the SLURM executor plugin asks ``scontrol`` for
+    the cluster's settings when it is imported, and ``scontrol`` retries the absent controller.
+    """
+    items.sort(key=lambda item: item.path.name == "test_slurm.py")
+
+
 def fruitpipe_cli(*args: str | os.PathLike, cwd: Path | None = None) -> subprocess.CompletedProcess:
     """Run ``fruitpipe ARGS`` as a user would, capturing its output."""
     return subprocess.run(
