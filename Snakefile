@@ -51,6 +51,8 @@ include: "rules/common_reid.smk"
 include: "rules/common_matcher.smk"
 include: "rules/common_growth.smk"
 include: "rules/common_report.smk"
+include: "rules/common_models.smk"
+include: "rules/common_pretrain.smk"
 include: "rules/synth.smk"
 include: "rules/ingest.smk"
 include: "rules/register.smk"
@@ -59,6 +61,7 @@ include: "rules/reid.smk"
 include: "rules/matcher.smk"
 include: "rules/growth.smk"
 include: "rules/report.smk"
+include: "rules/pretrain.smk"
 
 
 rule all:

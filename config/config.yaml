@@ -47,6 +47,8 @@ matcher:
     spatial_prior: true   # fused score: learned logit - beta * (distance / h)^2, beta learned
     fruit_summary: true   # rows also carry size, point count and chromaticity of both fruit (docs/reid.md)
     summary_prior: true   # fused score: - sum_k w_k min((change_k - mu_k)^2, cap_k), fitted on the training pair
+    summary_centre: pair  # mu: pair = each pair's own confident mutual nearest neighbours | training
+    summary_centre_min_pairs: 8  # fewer confident pairs than this: the training mu
   train:
     steps: 200            # AdamW steps (the CPU preset: minutes on 2 cores)
     lr: 0.0003
@@ -84,7 +86,7 @@ baselines:
 
 # Re-identification evaluation (docs/reid.md): what is scored, and how.
 reid_eval:
-  methods: [nn, riccardi, attention]  # matchers scored (attention: the learned matcher, rules/matcher.smk)
+  methods: [nn, riccardi, priors, attention]  # matchers scored (attention: the learned matcher, priors: its fitted priors alone; rules/matcher.smk)
   instances: [ground_truth, minkpanoptic, classical]  # current-side fruit: ground_truth and/or segmenters (minkpanoptic, classical)
   levels: [0.05, 0.10, 0.15, 0.20, 0.25, 0.30]  # IoU thresholds tying predictions to ground truth
   iou_mode: points              # points (exact, per-point labels) | sphere (the reference code's balls)
@@ -157,7 +159,7 @@ segment:
 
 # Season-long tracks and growth tables (results/growth/), inspection clouds, track scores.
 growth:
-  method: attention       # matcher whose links make the tracks (nn | riccardi | attention)
+  method: attention       # matcher whose links make the tracks (nn | riccardi | priors | attention)
   instances: minkpanoptic # fruit source: a segmenter's name, or ground_truth
   max_gap: 1              # sessions a fruit may be missed and keep its track
   gap_distance: 0.03      # metres a re-found fruit may lie from its track's last centre
@@ -174,6 +176,26 @@ report:
   section_length: 1.0       # (m) length of that section; 0 = the whole row
   match_level: 0.10         # IoU tying predicted fruit to ground truth in the match pictures
   max_points: 150000        # scan points drawn at most under a match picture
+
+# Which model each stage uses (docs/models.md): auto | pretrained | finetune | train | a file.
+# auto: finetune the shipped model when the sheet has the labelled sessions the stage learns
+# from (train/val roles), else use the shipped, pretrained one as it is.
+models:
+  segmenter: auto         # minkpanoptic's network (labelled train sessions; val selects)
+  classical: auto         # the classical segmenter's rules (labelled val, else train, sessions)
+  matcher: auto           # the learned matcher (labelled train/val pairs)
+  nn: auto                # the nearest-neighbour threshold (labelled train/val pairs)
+
+# `snakemake --cores 2 pretrain` (docs/models.md): the shipped models under models/, trained
+# on members of the family of generated seasons (docs/synth.md), each with a model card.
+pretrain:
+  preset: demo            # synth preset the members are drawn at
+  overrides: {row_length: 1.0}  # on every member: a 1 m row, minutes per season
+  train_members: [100001, 100002, 100003, 100004]  # family seeds, role train
+  tune_members: [200001]  # family seeds, role tune: checkpoint, bandwidth and threshold selection
+  segment_epochs: 32      # the segmenter's epochs (the segment preset's other knobs apply)
+  matcher_steps: 300      # the matcher's steps (the matcher section's other knobs apply)
+  out_dir: models         # relative to the repository
 
 # Cluster runs (docs/cluster.md): GPUs the training rules ask for.
 cluster:

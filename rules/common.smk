@@ -14,6 +14,7 @@
 #   labels_inputs(wildcards)   [] or [the sidecar labels file], for input:.
 #   labels_args(wildcards)     "", "--labels embedded" or "--labels PATH", for params:.
 #   is_labelled(session)       whether the session has ground truth.
+#   require_labels(target)     stop (WorkflowError) when the sheet has no labelled session.
 #   sessions_with_role(*roles) ids with one of the roles ("" = no role), in date order.
 #   previous_session(session)  the session before it in date order, or None.
 #   evaluated_sessions()       labelled test sessions whose predecessor is labelled too.
@@ -182,6 +183,13 @@ def previous_session(session):
     """The session scanned before this one (pairs are keyed by the later session)."""
     position = SESSIONS.index.get_loc(session)
     return SESSIONS.index[position - 1] if position > 0 else None
+
+
+def require_labels(target):
+    """Stop before any job when a target that scores against ground truth has none to score."""
+    if not any(is_labelled(s) for s in SESSIONS.index):
+        raise WorkflowError(f"{target}: the sessions sheet {config['sessions']} has no labelled sessions"
+                            " (a `labels` column) to score against")
 
 
 def evaluated_sessions():

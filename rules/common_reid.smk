@@ -32,14 +32,15 @@ def _training_fruits(side):
     return inputs
 
 
+def _levels_of(instances):
+    """The levels a source is scored at: GT for ground-truth instances, else every IoU level."""
+    return ["GT"] if instances == "ground_truth" else REID_LEVELS
+
+
 def _level_inputs(wildcards):
-    """Predicted fruit (and, for point IoU, the per-point tables) at an IoU level."""
-    if wildcards.level == "GT":
-        if wildcards.instances != "ground_truth":
-            raise WorkflowError(f"level GT scores ground-truth instances, not {wildcards.instances}")
-        return {}
+    """Predicted fruit (and, for point IoU, the per-point tables) of a predicted source."""
     if wildcards.instances == "ground_truth":
-        raise WorkflowError("IoU levels score predicted instances; ground_truth has only level GT")
+        return {}
     inputs = {"predicted_fruits": f"results/fruits/{wildcards.instances}/{wildcards.session}.parquet"}
     if REID_IOU_MODE == "points":
         inputs["points"] = f"results/points/{wildcards.session}.parquet"
@@ -49,7 +50,7 @@ def _level_inputs(wildcards):
 
 def _level_args(wildcards):
     """The settings (the IoU mode) and the options naming the inputs of :func:`_level_inputs` (none
-    at level GT, so a change of ``iou_mode`` re-runs only the IoU levels)."""
+    for ground-truth instances, so a change of ``iou_mode`` re-runs only the predicted sources)."""
     inputs = _level_inputs(wildcards)
     if not inputs:
         return ""
@@ -58,17 +59,13 @@ def _level_args(wildcards):
 
 
 def reid_metric_files():
-    """Every per-pair, per-level CSV the aggregate collects."""
+    """Every per-pair CSV (all levels of a method, instances source and session) the aggregate collects."""
+    require_labels("results/reid_metrics.csv")
     sessions = evaluated_sessions()
     if not sessions:
         raise WorkflowError("results/reid_metrics.csv needs a labelled test session with a labelled predecessor")
-    files = []
-    for method in REID_METHODS:
-        for instances in REID_INSTANCES:
-            levels = ["GT"] if instances == "ground_truth" else REID_LEVELS
-            files += expand("results/metrics/reid/{method}/{instances}/{session}/{level}.csv",
-                            method=method, instances=instances, session=sessions, level=levels)
-    return files
+    return expand("results/metrics/reid/{method}/{instances}/{session}.csv",
+                  method=REID_METHODS, instances=REID_INSTANCES, session=sessions)
 
 
 def reid_targets():

@@ -2,8 +2,9 @@
 
 SEGMENT = config["segment"]
 SEGMENTERS = ["minkpanoptic", "classical"]
-SEGMENT_TRAIN = sessions_with_role("train")
-SEGMENT_VAL = sessions_with_role("val")
+SEGMENT_TRAIN = [s for s in sessions_with_role("train") if is_labelled(s)]
+SEGMENT_VAL = [s for s in sessions_with_role("val") if is_labelled(s)]
+CLASSICAL_TUNE = SEGMENT_VAL or SEGMENT_TRAIN  # the classical rules are tuned on val, else train
 SEGMENT_SCORED = [s for s in SESSIONS.index if is_labelled(s)]
 
 
@@ -11,6 +12,11 @@ SEGMENT_PRESET = f"segment.presets.{SEGMENT['preset']}"
 if SEGMENT["preset"] not in SEGMENT["presets"]:
     raise WorkflowError(f"config segment.preset: unknown preset {SEGMENT['preset']!r}"
                         f" (have: {', '.join(SEGMENT['presets'])})")
+
+
+def segment_metric_files(wildcards):
+    require_labels("results/segmentation_metrics.csv")
+    return expand("results/metrics/segmentation/{session}.csv", session=SEGMENT_SCORED)
 
 
 def segment_targets():

@@ -5,7 +5,7 @@ use rule match_nn as link_nn with:
     input:
         previous=_previous_fruits,
         current="results/fruits/{instances}/{session}.parquet",
-        threshold=rules.tune_nn.output.threshold,
+        threshold=model_file("nn"),
         code=code_of("commands/reid/baseline.py"),
     output:
         matches="results/links/nn/{instances}/{session}.parquet",
@@ -28,12 +28,24 @@ use rule match_attention as link_attention with:
     input:
         previous=_previous_descriptors,
         current="results/descriptors/{instances}/{session}.parquet",
-        model=rules.train_matcher.output.model,
+        model=model_file("matcher"),
         code=code_of("commands/reid/match.py"),
     output:
         matches="results/links/attention/{instances}/{session}.parquet",
     log:
         "results/logs/link_attention/{instances}/{session}.log",
+
+
+use rule match_priors as link_priors with:
+    input:
+        previous=_previous_descriptors,
+        current="results/descriptors/{instances}/{session}.parquet",
+        model=model_file("matcher"),
+        code=code_of("commands/reid/match.py"),
+    output:
+        matches="results/links/priors/{instances}/{session}.parquet",
+    log:
+        "results/logs/link_priors/{instances}/{session}.log",
 
 
 rule growth:

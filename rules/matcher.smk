@@ -1,9 +1,10 @@
 # The learned matcher (method `attention`): train encoder + matcher once on the labelled
-# train/val pairs, describe every session's fruit, match each evaluated pair.
+# train/val pairs, describe every session's fruit, match each evaluated pair. Method
+# `priors` is the same trained model's spatial and summary priors without the network.
 #
-# Scored by rules/reid.smk like the baselines once `attention` is listed in
+# Scored by rules/reid.smk like the baselines once `attention` / `priors` are listed in
 # config `reid_eval.methods`; this file only writes
-# results/matches/attention/{instances}/{session}.parquet. Settings and input functions
+# results/matches/{attention,priors}/{instances}/{session}.parquet. Settings and input functions
 # are in rules/common_matcher.smk.
 
 rule train_matcher:
@@ -13,6 +14,7 @@ rule train_matcher:
         previous_fruits=matcher_training((0, "fruits")),
         current_points=matcher_training((1, "points")),
         current_fruits=matcher_training((1, "fruits")),
+        init=init_inputs("matcher"),
         code=code_of("commands/reid/train.py"),
     output:
         model="results/models/matcher.pt",
@@ -24,6 +26,7 @@ rule train_matcher:
     params:
         settings=step_settings("matcher"),
         seed=config["seed"],
+        init=init_args("matcher"),
     threads: 2
     resources:
         mem_mb=4000,
@@ -32,7 +35,7 @@ rule train_matcher:
     shell:
         "fruitpipe reid train --previous-points {input.previous_points:q} --previous-fruits {input.previous_fruits:q}"
         " --current-points {input.current_points:q} --current-fruits {input.current_fruits:q}"
-        " --train-seed {params.seed} --settings {params.settings:q} --threads {threads}"
+        " --train-seed {params.seed} --settings {params.settings:q} --threads {threads} {params.init}"
         " --out {output.model:q} --summary {output.summary:q} 2> {log:q}"
 
 
@@ -41,7 +44,7 @@ rule describe:
     input:
         points="results/points/{session}.parquet",
         fruits="results/fruits/{instances}/{session}.parquet",
-        model=rules.train_matcher.output.model,
+        model=model_file("matcher"),
         code=code_of("commands/reid/describe.py"),
     output:
         descriptors="results/descriptors/{instances}/{session}.parquet",
@@ -51,13 +54,15 @@ rule describe:
         "results/benchmarks/describe/{instances}/{session}.tsv"
     params:
         seed=config["seed"],
+        settings=step_settings("matcher.support", "matcher.network"),
     threads: 1
     resources:
         mem_mb=3000,
         runtime=10,
     shell:
         "fruitpipe reid describe --points {input.points:q} --fruits {input.fruits:q} --model {input.model:q}"
-        " --seed {params.seed} --threads {threads} --out {output.descriptors:q} 2> {log:q}"
+        " --settings {params.settings:q} --seed {params.seed} --threads {threads} --out {output.descriptors:q}"
+        " 2> {log:q}"
 
 
 rule match_attention:
@@ -65,7 +70,7 @@ rule match_attention:
     input:
         previous=previous_gt_descriptors,
         current="results/descriptors/{instances}/{session}.parquet",
-        model=rules.train_matcher.output.model,
+        model=model_file("matcher"),
         code=code_of("commands/reid/match.py"),
     output:
         matches="results/matches/attention/{instances}/{session}.parquet",
@@ -78,3 +83,23 @@ rule match_attention:
     shell:
         "fruitpipe reid match --model {input.model:q} --previous {input.previous:q} --current {input.current:q}"
         " --threads {threads} --out {output.matches:q} 2> {log:q}"
+
+
+rule match_priors:
+    """The trained matcher's fused priors alone (no learned logit): distance and summary change."""
+    input:
+        previous=previous_gt_descriptors,
+        current="results/descriptors/{instances}/{session}.parquet",
+        model=model_file("matcher"),
+        code=code_of("commands/reid/match.py"),
+    output:
+        matches="results/matches/priors/{instances}/{session}.parquet",
+    log:
+        "results/logs/match_priors/{instances}/{session}.log",
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=5,
+    shell:
+        "fruitpipe reid match --scores priors --model {input.model:q} --previous {input.previous:q}"
+        " --current {input.current:q} --threads {threads} --out {output.matches:q} 2> {log:q}"

@@ -1,5 +1,6 @@
 # Re-identification evaluation and baselines: ground-truth fruit tables, the nearest-neighbour
-# (Optuna-tuned epsilon) and Riccardi matches, per-level scores, results/reid_metrics.csv.
+# (Optuna-tuned epsilon) and Riccardi matches, per-pair scores at every level,
+# results/reid_metrics.csv.
 #
 # A pair is keyed by its current session; the previous side is always ground-truth fruit.
 # Methods and instance sources plug in by name through config `reid_eval`: a matcher only
@@ -29,6 +30,7 @@ rule tune_nn:
     input:
         previous=_training_fruits(0),
         current=_training_fruits(1),
+        init=init_inputs("nn"),
         code=code_of("commands/reid/tune_nn.py"),
     output:
         threshold="results/models/nn_threshold.json",
@@ -41,6 +43,7 @@ rule tune_nn:
         storage="results/optuna/nn_threshold.sqlite",
         settings=step_settings("baselines.nn"),
         seed=config["seed"],
+        init=init_args("nn"),
     threads: 1
     resources:
         mem_mb=1000,
@@ -48,7 +51,7 @@ rule tune_nn:
     shell:
         "fruitpipe reid tune-nn --previous {input.previous:q} --current {input.current:q}"
         " --storage {params.storage:q} --settings {params.settings:q}"
-        " --seed {params.seed} --out {output.threshold:q} 2> {log:q}"
+        " --seed {params.seed} {params.init} --out {output.threshold:q} 2> {log:q}"
 
 
 rule match_nn:
@@ -56,7 +59,7 @@ rule match_nn:
     input:
         previous=_previous_gt_fruits,
         current="results/fruits/{instances}/{session}.parquet",
-        threshold=rules.tune_nn.output.threshold,
+        threshold=model_file("nn"),
         code=code_of("commands/reid/baseline.py"),
     output:
         matches="results/matches/nn/{instances}/{session}.parquet",
@@ -93,7 +96,8 @@ rule match_riccardi:
 
 
 rule evaluate_reid:
-    """Scores of one pair, method, instances source and level (GT or an IoU threshold)."""
+    """Scores of one pair, method and instances source at each of its levels (GT, or every IoU
+    threshold of reid_eval.levels), one process for them all."""
     input:
         unpack(_level_inputs),
         previous=_previous_gt_fruits,
@@ -101,12 +105,13 @@ rule evaluate_reid:
         matches="results/matches/{method}/{instances}/{session}.parquet",
         code=code_of("commands/reid/evaluate.py"),
     output:
-        metrics="results/metrics/reid/{method}/{instances}/{session}/{level}.csv",
+        metrics="results/metrics/reid/{method}/{instances}/{session}.csv",
     log:
-        "results/logs/evaluate_reid/{method}/{instances}/{session}/{level}.log",
-    wildcard_constraints:
-        level=r"GT|0\.[0-9]+",
+        "results/logs/evaluate_reid/{method}/{instances}/{session}.log",
     params:
+        # The levels and the IoU mode are in the command line: a change of either re-runs the
+        # predicted sources' jobs only (ground_truth is scored at level GT alone).
+        levels=lambda wildcards: " ".join(_levels_of(wildcards.instances)),
         level_args=_level_args,
     threads: 1
     resources:
@@ -114,7 +119,7 @@ rule evaluate_reid:
         runtime=5,
     shell:
         "fruitpipe reid evaluate --method {wildcards.method} --instances {wildcards.instances}"
-        " --session {wildcards.session} --level {wildcards.level} --previous-fruits {input.previous:q}"
+        " --session {wildcards.session} --levels {params.levels} --previous-fruits {input.previous:q}"
         " --current-fruits {input.current:q} --matches {input.matches:q} {params.level_args}"
         " --out {output.metrics:q} 2> {log:q}"
 

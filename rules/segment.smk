@@ -8,6 +8,7 @@ rule segment_train:
     input:
         train=expand("results/points/{session}.parquet", session=SEGMENT_TRAIN),
         val=expand("results/points/{session}.parquet", session=SEGMENT_VAL),
+        init=init_inputs("segmenter"),
         code=code_of("commands/segment/train.py"),
     output:
         model="results/models/segmenter.pt",
@@ -19,6 +20,7 @@ rule segment_train:
     params:
         settings=step_settings("segment.preset", SEGMENT_PRESET, "segment.evaluate"),
         seed=config["seed"],
+        init=init_args("segmenter"),
     threads: 2
     resources:
         mem_mb=6000,
@@ -26,7 +28,7 @@ rule segment_train:
         gpu=TRAINING_GPUS,
     shell:
         "fruitpipe segment train --train {input.train:q} --val {input.val:q}"
-        " --settings {params.settings:q} --seed {params.seed} --threads {threads}"
+        " --settings {params.settings:q} --seed {params.seed} --threads {threads} {params.init}"
         " --out {output.model:q}"
         " --bandwidth-table {output.bandwidth:q} 2> {log:q}"
 
@@ -34,7 +36,7 @@ rule segment_train:
 rule segment_infer:
     """Segment a whole row in stitched tiles with the trained network."""
     input:
-        model=rules.segment_train.output.model,
+        model=model_file("segmenter"),
         points="results/points/{session}.parquet",
         code=code_of("commands/segment/infer.py"),
     output:
@@ -45,8 +47,8 @@ rule segment_infer:
     benchmark:
         "results/benchmarks/segment_infer/{session}.tsv"
     params:
-        # Tiles and stitching may change without retraining.
-        settings=step_settings("segment.preset", f"{SEGMENT_PRESET}.infer"),
+        # Tiles and stitching may change without retraining; the model block is checked against the model's.
+        settings=step_settings("segment.preset", f"{SEGMENT_PRESET}.infer", f"{SEGMENT_PRESET}.model"),
     threads: 2
     resources:
         mem_mb=4000,
@@ -60,7 +62,8 @@ rule segment_infer:
 rule segment_baseline_tune:
     """Tune the classical segmenter's rules and DBSCAN on the val rows (Optuna)."""
     input:
-        val=expand("results/points/{session}.parquet", session=SEGMENT_VAL or SEGMENT_TRAIN),
+        val=expand("results/points/{session}.parquet", session=CLASSICAL_TUNE),
+        init=init_inputs("classical"),
         code=code_of("commands/segment/baseline_tune.py"),
     output:
         params="results/models/classical.json",
@@ -72,20 +75,21 @@ rule segment_baseline_tune:
     params:
         settings=step_settings("segment.classical", "segment.evaluate"),
         seed=config["seed"],
+        init=init_args("classical"),
     threads: 1
     resources:
         mem_mb=4000,
         runtime=30,
     shell:
         "fruitpipe segment baseline-tune --val {input.val:q} --settings {params.settings:q}"
-        " --seed {params.seed} --out {output.params:q}"
+        " --seed {params.seed} {params.init} --out {output.params:q}"
         " --trials {output.trials:q} 2> {log:q}"
 
 
 rule segment_baseline:
     """Segment a whole row with the tuned classical segmenter."""
     input:
-        params=rules.segment_baseline_tune.output.params,
+        params=model_file("classical"),
         points="results/points/{session}.parquet",
         code=code_of("commands/segment/baseline.py"),
     output:
@@ -129,7 +133,7 @@ rule segment_evaluate:
 rule segment_metrics:
     """All labelled sessions' segmentation scores in one table."""
     input:
-        metrics=expand("results/metrics/segmentation/{session}.csv", session=SEGMENT_SCORED),
+        metrics=segment_metric_files,
         code=code_of("commands/segment/report.py"),
     output:
         table="results/segmentation_metrics.csv",

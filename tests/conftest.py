@@ -28,7 +28,12 @@ REPO = Path(__file__).resolve().parents[1]
 BIN_DIR = Path(sys.executable).parent  # the environment's bin: snakemake and fruitpipe
 TINY_SEED = 0
 # Knobs of the later stages sized for tests, in every working directory config the tests write.
-TEST_SIZES = {"baselines": {"nn": {"trials": 8}}, "segment": {"preset": "tiny"}}
+# The tiny preset's network is not the shipped one's: every model is trained on the season.
+TEST_SIZES = {
+    "baselines": {"nn": {"trials": 8}},
+    "segment": {"preset": "tiny"},
+    "models": {"segmenter": "train", "classical": "train", "matcher": "train", "nn": "train"},
+}
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

@@ -110,7 +110,7 @@ def test_end_to_end(scenes):
         "ground_truth",
         "--session",
         "w2",
-        "--level",
+        "--levels",
         "GT",
         "--previous-fruits",
         d / "f1.parquet",
@@ -150,7 +150,7 @@ def test_end_to_end(scenes):
             "seg",
             "--session",
             "w2",
-            "--level",
+            "--levels",
             "0.10",
             "--previous-fruits",
             d / "f1.parquet",
@@ -202,7 +202,7 @@ def test_end_to_end(scenes):
         "seg",
         "--session",
         "w2",
-        "--level",
+        "--levels",
         "0.30",
         "--previous-fruits",
         d / "f1.parquet",
@@ -235,6 +235,43 @@ def test_end_to_end(scenes):
     assert set(table["level"]) == {"GT", "0.10", "avg"}
     assert set(table["session"]) == {"w2", "all"}
     assert (table["level"] == "avg").sum() == 4  # seg x {w2, all} x 2 protocols; none for ground_truth
+
+
+def test_one_call_scores_every_level_as_one_call_per_level_does(scenes, capsys):
+    d = scenes
+    run_ok("segment", "fruits", d / "w1.parquet", "--out", d / "f1.parquet")
+    run_ok("segment", "fruits", d / "w2.parquet", "--out", d / "f2.parquet")
+    run_ok(
+        "reid",
+        "baseline",
+        "--method",
+        "riccardi",
+        "--previous",
+        d / "f1.parquet",
+        "--current",
+        d / "w2.pred.parquet",
+        "--out",
+        d / "m.parquet",
+    )
+    common = ["reid", "evaluate", "--method", "riccardi", "--instances", "seg", "--session", "w2"]
+    common += ["--previous-fruits", d / "f1.parquet", "--current-fruits", d / "f2.parquet"]
+    common += ["--matches", d / "m.parquet", "--predicted-fruits", d / "w2.pred.parquet"]
+    common += ["--points", d / "w2.parquet", "--predicted-instances", d / "w2.inst.parquet"]
+    levels = ["0.05", "0.30", "0.95"]
+    run_ok(*common, "--levels", *levels, "--out", d / "all.csv")
+    single = []
+    for level in levels:
+        run_ok(*common, "--levels", level, "--out", d / f"{level}.csv")
+        single.append((d / f"{level}.csv").read_text().splitlines())
+    together = (d / "all.csv").read_text().splitlines()
+    assert together == single[0][:1] + [row for lines in single for row in lines[1:]]
+    assert pd.read_csv(d / "all.csv", dtype={"level": str})["level"].tolist() == [
+        level for level in levels for _ in range(2)
+    ]
+    assert len(set(together[1:])) > 2  # the levels score differently
+    one_error_line(capsys, [*common, "--levels", "GT", "0.10", "--out", d / "e.csv"], "--levels", "GT")
+    one_error_line(capsys, [*common, "--levels", "0.10", "0.10", "--out", d / "e.csv"], "'0.10'", "twice")
+    assert not (d / "e.csv").exists()
 
 
 def one_error_line(capsys, argv, *expected):
@@ -362,14 +399,14 @@ def test_bad_inputs(scenes, capsys, tmp_path):
         d / "f2.parquet",
     ]
     one_error_line(
-        capsys, common + ["--level", "0.5x", "--matches", d / "m.parquet", "--out", d / "e.csv"], "--level"
+        capsys, common + ["--levels", "0.5x", "--matches", d / "m.parquet", "--out", d / "e.csv"], "--levels"
     )
     # matches computed on GT fruit do not cover the predicted fruit
     one_error_line(
         capsys,
         common
         + [
-            "--level",
+            "--levels",
             "0.1",
             "--matches",
             d / "m.parquet",
@@ -403,7 +440,7 @@ def test_bad_inputs(scenes, capsys, tmp_path):
         capsys,
         common
         + [
-            "--level",
+            "--levels",
             "0.1",
             "--matches",
             d / "mp.parquet",
@@ -471,7 +508,7 @@ def test_empty_sessions_through_the_cli(tmp_path):
             "ground_truth",
             "--session",
             "w2",
-            "--level",
+            "--levels",
             "GT",
             "--previous-fruits",
             d / "f1.parquet",
@@ -483,4 +520,5 @@ def test_empty_sessions_through_the_cli(tmp_path):
             d / f"{method}.csv",
         )
         rows = pd.read_csv(d / f"{method}.csv")
-        assert len(rows) == 2 and (rows[["CM", "MM", "FM", "TN", "FN", "mF1"]].to_numpy() == 0).all()
+        assert len(rows) == 2 and (rows[["CM", "MM", "FM", "TN", "FN"]].to_numpy() == 0).all()
+        assert rows["mF1"].isna().all()  # nothing to score: undefined, an empty cell

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+import pyarrow.parquet as pq
 import pytest
 import torch
 
 from fruitpipe.cli import main
 from fruitpipe.io.fruits import fruits_from_points, write_fruits
 from fruitpipe.io.matches import read_matches
+from fruitpipe.io.parquet import metadata_of
 from fruitpipe.io.points import PointTable, write_points
 from fruitpipe.matcher.data import (
     MotionModel,
@@ -260,6 +262,7 @@ def test_cli_train_describe_match(tmp_path):
                     paths[name][1],
                     "--model",
                     model,
+                    *small,  # the settings the model was trained with: describe checks they fit
                     "--out",
                     str(tmp_path / f"{name}.desc.parquet"),
                 ]
@@ -293,6 +296,18 @@ def test_cli_train_describe_match(tmp_path):
     chosen = matches["previous_fruit_id"].dropna()
     assert chosen.is_unique and chosen.isin(pd.read_parquet(paths["prev"][1])["fruit_id"]).all()
     assert matches["probability"].between(0, 1).all()
+    for scores, method in (("priors", "priors"), ("network", "network")):
+        out = tmp_path / f"{scores}.parquet"
+        args = [
+            "--previous",
+            str(tmp_path / "prev.desc.parquet"),
+            "--current",
+            str(tmp_path / "cur.desc.parquet"),
+        ]
+        assert main(["reid", "match", "--scores", scores, "--model", model, *args, "--out", str(out)]) == 0
+        matches = read_matches(out)
+        assert sorted(matches["fruit_id"]) == sorted(fruits["fruit_id"])
+        assert metadata_of(pq.read_table(out))["method"] == method
 
 
 def test_cli_errors_name_the_file(tmp_path, capsys):

@@ -21,6 +21,7 @@ from fruitpipe.metrics.reid import (
     pair_labels,
     reid_counts,
     reid_scores,
+    reported_scores,
 )
 
 KEYS = {"method": "nn", "instances": "seg", "level": "0.10", "session": "w2", "iou_mode": "points"}
@@ -35,8 +36,30 @@ def test_check_vector():
     assert scores["mF1"] == pytest.approx(0.583333, abs=1e-6)
 
 
-def test_zero_denominators_score_zero():
+def test_zero_denominators_score_zero_for_objectives():
     assert reid_scores(reid_counts([], [])) == {"F1p": 0.0, "F1n": 0.0, "mF1": 0.0}
+
+
+def test_f1n_without_negatives_is_undefined_and_so_is_mf1():
+    # Three fruit all re-found, none new and none called new: TN + FM + FN = 0.
+    counts = reid_counts([1, 2, 3], [1, 2, 3])
+    assert counts == {"CM": 3, "MM": 0, "FM": 0, "TN": 0, "FN": 0}
+    scores = reported_scores(counts)
+    assert scores["F1p"] == pytest.approx(100.0)
+    assert np.isnan(scores["F1n"]) and np.isnan(scores["mF1"])
+
+
+def test_f1p_without_positives_is_undefined():
+    # Two new fruit, both called new: nothing to re-find, nothing matched.
+    scores = reported_scores(reid_counts([0, 0], [0, 0]))
+    assert np.isnan(scores["F1p"]) and scores["F1n"] == pytest.approx(100.0) and np.isnan(scores["mF1"])
+
+
+def test_one_false_negative_makes_f1n_defined_and_zero():
+    # CM 2, FN 1, TN 0: F1n = 2*0 / (0 + 0 + 1) = 0, F1p = 4 / 5.
+    scores = reported_scores(reid_counts([1, 2, 3], [1, 2, 0]))
+    assert scores["F1n"] == 0.0 and scores["F1p"] == pytest.approx(80.0)
+    assert scores["mF1"] == pytest.approx(40.0)
 
 
 @pytest.mark.parametrize(
@@ -133,15 +156,16 @@ def test_predicted_scene_reference_and_strict():
     assert strict["mF1"] == pytest.approx(100 * (2 / 4 + 2 / 3) / 2)
 
 
-def test_empty_sessions_give_zero_rows():
+def test_empty_sessions_give_zero_counts_and_undefined_scores():
     rows = evaluate_ground_truth({**KEYS, "level": "GT"}, np.zeros(0, int), np.zeros(0, int), _matches([]))
     assert len(rows) == 2
-    assert (rows[["CM", "MM", "FM", "TN", "FN", "F1p", "F1n", "mF1"]].to_numpy() == 0).all()
+    assert (rows[["CM", "MM", "FM", "TN", "FN"]].to_numpy() == 0).all()
+    assert rows[["F1p", "F1n", "mF1"]].isna().all().all()
     no_pairs = (np.zeros(0, int), np.zeros(0, int), np.zeros(0))
     rows = evaluate_predicted(
         KEYS, np.array([1]), np.zeros(0, int), np.zeros(0, int), no_pairs, 0.1, _matches([])
     )
-    assert (rows["mF1"] == 0).all()
+    assert rows["mF1"].isna().all()
 
 
 def test_no_common_fruit():

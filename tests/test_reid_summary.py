@@ -3,7 +3,7 @@
 import pandas as pd
 import pytest
 
-from fruitpipe.metrics.reid import COUNT_COLUMNS, ROW_COLUMNS, reid_scores, summary_table
+from fruitpipe.metrics.reid import COUNT_COLUMNS, ROW_COLUMNS, reid_scores, reported_scores, summary_table
 
 
 def row(instances: str, level: str, session: str, counts: list[int]) -> dict[str, object]:
@@ -51,3 +51,21 @@ def test_order_is_method_instances_protocol_then_level_then_session():
     ]  # fmt: skip
     assert list(table["instances"].unique()) == ["ground_truth", "seg"]
     assert list(table.columns) == ROW_COLUMNS
+
+
+def test_a_pair_without_negatives_is_undefined_but_the_pooled_row_is_not(tmp_path):
+    counts = dict(zip(COUNT_COLUMNS, [3, 0, 0, 0, 0]))
+    undefined = {**row("ground_truth", "GT", "w2", list(counts.values())), **reported_scores(counts)}
+    table = summary_table(
+        pd.concat([ROWS, pd.DataFrame([undefined], columns=ROW_COLUMNS)], ignore_index=True)
+    )
+    gt = table[table["instances"] == "ground_truth"].set_index("session")
+    assert gt.loc["w2", "F1p"] == 100.0 and pd.isna(gt.loc["w2", "F1n"]) and pd.isna(gt.loc["w2", "mF1"])
+    # pooled over w2 and w3: CM 7, TN 1, nothing else -> F1p 100, F1n 100
+    assert gt.loc["all", "F1n"] == pytest.approx(100.0) and gt.loc["all", "mF1"] == pytest.approx(100.0)
+    path = tmp_path / "reid_metrics.csv"
+    table.to_csv(path, index=False, float_format="%.6g")
+    line = next(li for li in path.read_text().splitlines() if li.startswith("nn,ground_truth,GT,w2,"))
+    assert line.endswith(",100,,")  # undefined F1n and mF1 are empty cells
+    back = pd.read_csv(path, dtype={"level": str})
+    assert back[(back["instances"] == "ground_truth") & (back["session"] == "w2")]["mF1"].isna().all()

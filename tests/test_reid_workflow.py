@@ -1,5 +1,6 @@
-"""The re-id rules in the workflow: a predicted instance source plugs in by name, and a new
-IoU level adds only its own scoring jobs (per-level caching).
+"""The re-id rules in the workflow: a predicted instance source plugs in by name, one job
+scores a pair at every level (the per-pair CSV holds each level's rows), and a new IoU level
+or IoU mode re-runs only the predicted sources' scoring, never level GT's.
 
 The point tables are hand-made (fruit balls that drift a little each week) and put in
 place of ingest's outputs, so the run is only the re-id chain.
@@ -93,3 +94,19 @@ def test_predicted_instances_plug_in_and_levels_are_cached(tmp_path):
     more = {**reid_eval, "levels": [0.1, 0.2]}
     write_config(tmp_path, tmp_path / "sessions.tsv", reid_eval=more)
     assert planned_jobs(tmp_path, "results/reid_metrics.csv") == {"evaluate_reid": 1, "aggregate_reid": 1}
+    run_snakemake(tmp_path, "results/reid_metrics.csv")
+    scores = pd.read_csv(tmp_path / "results/metrics/reid/nn/fake/week3.csv", dtype={"level": str})
+    assert scores["level"].tolist() == ["0.10", "0.10", "0.20", "0.20"]
+    other_mode = {**more, "iou_mode": "sphere"}
+    write_config(tmp_path, tmp_path / "sessions.tsv", reid_eval=other_mode)
+    assert planned_jobs(tmp_path, "results/reid_metrics.csv") == {"evaluate_reid": 1, "aggregate_reid": 1}
+
+
+def test_priors_method_is_planned_from_the_trained_matcher(tmp_path):
+    make_season(tmp_path)
+    reid_eval = {"methods": ["priors"], "instances": ["ground_truth"], "levels": [0.1], "iou_mode": "points"}
+    growth = {"method": "priors", "instances": "ground_truth"}
+    write_config(tmp_path, tmp_path / "sessions.tsv", reid_eval=reid_eval, growth=growth)
+    jobs = planned_jobs(tmp_path, "results/reid_metrics.csv")
+    assert jobs["train_matcher"] == 1 and jobs["match_priors"] == 1 and "match_attention" not in jobs
+    assert planned_jobs(tmp_path, "results/growth/fruits.csv")["match_priors"] == 2

@@ -235,7 +235,7 @@ def fruitless_run(tmp_path_factory: pytest.TempPathFactory, tiny_season: Path) -
     assert write_fruitless_scan(Path(sheet.scan.iloc[-2]), fruitless) > 1000
     season_sheet(tiny_season, workdir, **{empty: fruitless})
     scores = [
-        f"results/metrics/reid/{method}/ground_truth/{session}/GT.csv"
+        f"results/metrics/reid/{method}/ground_truth/{session}.csv"
         for method in SETTINGS["reid_eval"]["methods"]
         for session in (empty, after)
     ]
@@ -257,7 +257,7 @@ def test_a_session_without_fruit_gives_empty_valid_metric_rows(fruitless_run, me
     matches = pd.read_parquet(workdir / f"results/matches/{method}/ground_truth/{empty}.parquet")
     assert len(matches) == 0 and {"fruit_id", "previous_fruit_id", "probability"} <= set(matches.columns)
     into, out_of = (
-        pd.read_csv(workdir / f"results/metrics/reid/{method}/ground_truth/{session}/GT.csv")
+        pd.read_csv(workdir / f"results/metrics/reid/{method}/ground_truth/{session}.csv")
         for session in (empty, after)
     )
     # Into the empty week: nothing to score. Out of it: every fruit is new, and a matcher with

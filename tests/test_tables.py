@@ -54,6 +54,9 @@ def test_fruit_table_round_trip_and_empty(tmp_path):
     assert len(empty) == 0
     write_fruits(tmp_path / "f.parquet", empty, {"instances": "ground_truth"})
     assert len(read_fruits(tmp_path / "f.parquet")) == 0
+    # a segmenter that finds no fruit still gives a (typed) empty table with its confidence
+    none_found = fruits_from_points(np.zeros((3, 3)), np.zeros((3, 3), np.uint8), np.zeros(3), np.zeros(3))
+    assert len(none_found) == 0 and none_found["confidence"].dtype.kind == "f"
 
 
 def test_reading_a_foreign_file_is_a_user_error(tmp_path):

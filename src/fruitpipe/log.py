@@ -9,8 +9,6 @@ from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from typing import TypeVar
 
-from tqdm import tqdm
-
 T = TypeVar("T")
 
 log = logging.getLogger("fruitpipe")
@@ -36,5 +34,9 @@ def timed(what: str) -> Iterator[None]:
 
 
 def progress(iterable: Iterable[T], desc: str, total: int | None = None) -> Iterable[T]:
-    """A progress bar that appears on a terminal and stays silent in logs (``disable=None``)."""
+    """A progress bar that appears on a terminal and stays silent in logs (``disable=None``).
+
+    tqdm is imported here, not at the top: it costs about half of a step's start-up."""
+    from tqdm import tqdm
+
     return tqdm(iterable, desc=desc, total=total, disable=None, file=sys.stderr, leave=False)

@@ -228,6 +228,17 @@ properties:
             description: "Fused score: - sum_k w_k min((change_k - mu_k)^2, cap_k); needs fruit_summary."
             type: boolean
             default: true
+          summary_centre:
+            description: >
+              mu of the summary prior - pair (the median change of the pair's own confident
+              mutual nearest neighbours, no labels needed) or training (the labelled pair's).
+            enum: [pair, training]
+            default: pair
+          summary_centre_min_pairs:
+            description: Fewest confident pairs for a pair's own mu; with fewer the training mu is used.
+            type: integer
+            minimum: 1
+            default: 8
       train:
         description: Optimisation on the train/val pairs (the seed is the top-level `seed`).
         type: object
@@ -406,12 +417,12 @@ properties:
     default: {}
     properties:
       methods:
-        description: Matchers scored (attention = the learned matcher).
+        description: Matchers scored (attention = the learned matcher, priors = its fitted priors alone).
         type: array
-        items: {enum: [nn, riccardi, attention]}
+        items: {enum: [nn, riccardi, priors, attention]}
         minItems: 1
         uniqueItems: true
-        default: [nn, riccardi, attention]
+        default: [nn, riccardi, priors, attention]
       instances:
         description: >
           Current-side fruit - ground_truth and/or instance sources (minkpanoptic, classical,
@@ -490,7 +501,7 @@ properties:
     properties:
       method:
         description: Matcher whose links make the tracks.
-        enum: [nn, riccardi, attention]
+        enum: [nn, riccardi, priors, attention]
         default: attention
       instances:
         description: Fruit source - ground_truth or an instance source's name (see reid_eval.instances).
@@ -538,7 +549,7 @@ properties:
       match_methods:
         description: Methods with match pictures (null = every scored method, reid_eval.methods).
         type: [array, "null"]
-        items: {enum: [nn, riccardi, attention]}
+        items: {enum: [nn, riccardi, priors, attention]}
         default: null
       match_instances:
         description: Instance sources with match pictures (null = reid_eval.instances).
@@ -565,6 +576,82 @@ properties:
         type: integer
         minimum: 1
         default: 150000
+
+  models:
+    description: >
+      Which model each stage segments or matches with (docs/models.md): `pretrained` (the shipped
+      file under models/, trained on generated seasons by `snakemake pretrain`), `finetune` (start
+      from the shipped model, fit on the sheet's labelled sessions), `train` (from scratch on
+      them) or the path of a model file; `auto`: finetune when the sheet has the labelled
+      sessions the stage learns from, pretrained when it has none.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      segmenter:
+        description: The sparse U-Net (minkpanoptic); learns from labelled train sessions (val selects).
+        type: string
+        minLength: 1
+        default: auto
+      classical:
+        description: The classical segmenter's tuned rules; learns from labelled val (else train) sessions.
+        type: string
+        minLength: 1
+        default: auto
+      matcher:
+        description: The learned matcher (encoder, attention, priors); learns from labelled train/val pairs.
+        type: string
+        minLength: 1
+        default: auto
+      nn:
+        description: The nearest-neighbour threshold; learns from labelled train/val pairs.
+        type: string
+        minLength: 1
+        default: auto
+
+  pretrain:
+    description: >
+      `snakemake pretrain`: the shipped models, trained on members of the family of generated
+      seasons (docs/models.md) and installed under models/ with a model card each.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      preset:
+        description: Synth preset the members are drawn at (their size).
+        enum: [demo, tiny]
+        default: demo
+      overrides:
+        description: Generator parameters set on every member (as synth.overrides), e.g. a shorter row.
+        type: object
+        default: {row_length: 1.0}
+      train_members:
+        description: Family seeds of role train the models learn from.
+        type: array
+        items: {type: integer, minimum: 100000, maximum: 199999}
+        minItems: 1
+        default: [100001, 100002, 100003, 100004]
+      tune_members:
+        description: Family seeds of role tune that select checkpoints, bandwidth and thresholds.
+        type: array
+        items: {type: integer, minimum: 200000, maximum: 299999}
+        minItems: 1
+        default: [200001]
+      segment_epochs:
+        description: Epochs of the segmenter's training (the preset's other training knobs apply).
+        type: integer
+        minimum: 1
+        default: 32
+      matcher_steps:
+        description: Steps of the matcher's training (the matcher section's other knobs apply).
+        type: integer
+        minimum: 1
+        default: 300
+      out_dir:
+        description: Folder the models and their cards are installed in (relative to the repository).
+        type: string
+        minLength: 1
+        default: models
 
   cluster:
     description: Cluster runs - resources the training rules ask for.

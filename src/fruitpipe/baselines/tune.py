@@ -64,9 +64,19 @@ def study_digest(pairs: list[FruitPair], low: float, high: float, seed: int) -> 
 
 
 def tune_threshold(
-    pairs: list[FruitPair], storage: Path, *, low: float, high: float, n_trials: int, seed: int
+    pairs: list[FruitPair],
+    storage: Path,
+    *,
+    low: float,
+    high: float,
+    n_trials: int,
+    seed: int,
+    start: float | None = None,
 ) -> TuneResult:
-    """Search epsilon in [low, high] (log scale) with Optuna's TPE sampler; reuse stored trials."""
+    """Search epsilon in [low, high] (log scale) with Optuna's TPE sampler; reuse stored trials.
+
+    ``start`` (e.g. the shipped threshold, when fine-tuning) is the first trial of a new study,
+    so the result is never below it on these pairs; it is part of the study's name."""
     import optuna
 
     if not 0 < low < high:
@@ -74,6 +84,8 @@ def tune_threshold(
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     storage.parent.mkdir(parents=True, exist_ok=True)
     name = f"nn-threshold-{study_digest(pairs, low, high, seed)}"
+    if start is not None:
+        name += f"-from-{start:.6g}"
     study = optuna.create_study(
         study_name=name,
         storage=f"sqlite:///{storage}",
@@ -88,6 +100,8 @@ def tune_threshold(
     def objective(trial: optuna.Trial) -> float:
         return pooled_mf1(pairs, trial.suggest_float("threshold", low, high, log=True))
 
+    if start is not None and not done:
+        study.enqueue_trial({"threshold": min(max(start, low), high)})
     if remaining:
         study.optimize(objective, n_trials=remaining)
     done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]

@@ -59,7 +59,9 @@ def fruits_from_points(
     if confidence is None:
         conf = np.ones(k)
     else:
-        conf = np.bincount(inverse, weights=np.asarray(confidence, np.float64)[fruit], minlength=k)
+        # float64 even when no point is fruit (bincount of nothing is an integer array)
+        weights = np.asarray(confidence, np.float64)[fruit]
+        conf = np.bincount(inverse, weights=weights, minlength=k).astype(np.float64)
         conf /= np.maximum(counts, 1)
     return pd.DataFrame(
         {

@@ -101,6 +101,30 @@ def split_along_row(pair: Pair, val_fraction: float) -> tuple[Pair, Pair]:
     return parts[0], parts[1]
 
 
+def with_negatives(pairs: list[Pair], share: float, seed: int) -> tuple[list[Pair], bool]:
+    """``pairs`` as they are when some current fruit is new; otherwise with negatives made.
+
+    A split without new fruit leaves F1n undefined (nothing new, nothing called new), so
+    choosing weights by mF1 would be blind to the no-match decision. Then, per pair, a seeded
+    ``share`` of the fruit seen in both sessions loses its previous self (the current one
+    becomes new) and another ``share`` its current self (the previous one was picked).
+    Returns the pairs and whether negatives were made.
+    """
+    if any((pair.target == 0).any() for pair in pairs):
+        return pairs, False
+    rng = np.random.default_rng(seed)
+    made = []
+    for pair in pairs:
+        common = np.intersect1d(pair.previous.fruit_id, pair.current.fruit_id)
+        n_drop = max(1, int(round(share * len(common)))) if len(common) >= 2 else 0
+        chosen = rng.permutation(common)
+        new, picked = chosen[:n_drop], chosen[n_drop : 2 * n_drop]
+        previous = pair.previous.take(np.flatnonzero(~np.isin(pair.previous.fruit_id, new)))
+        current = pair.current.take(np.flatnonzero(~np.isin(pair.current.fruit_id, picked)))
+        made.append(Pair(previous, current))
+    return made, True
+
+
 @dataclass
 class MotionModel:
     """What the training part shows of week-to-week change, as samples to redraw from.

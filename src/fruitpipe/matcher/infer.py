@@ -40,12 +40,14 @@ def match(
     previous_xyz: np.ndarray,
     current_summary: np.ndarray | None = None,
     previous_summary: np.ndarray | None = None,
+    scores: str = "fused",
 ) -> tuple[np.ndarray, np.ndarray]:
     """Greedy batch matching of current to previous fruit.
 
     The summaries (K, 5) (:mod:`fruitpipe.matcher.summary`) are needed by a model trained with
-    them. Returns per current fruit the index of the chosen previous fruit (``NO_MATCH`` = -1)
-    and the probability of the chosen column (of "no match" when unmatched).
+    them; ``scores`` is the read-out (:data:`fruitpipe.matcher.network.SCORES`). Returns per
+    current fruit the index of the chosen previous fruit (``NO_MATCH`` = -1) and the
+    probability of the chosen column (of "no match" when unmatched).
     """
     if len(current_desc) == 0:
         return np.zeros(0, dtype=np.int64), np.zeros(0)
@@ -58,7 +60,7 @@ def match(
     summaries = [None if a is None else as_tensor(a, 5) for a in (current_summary, previous_summary)]
     model.eval()
     with torch.no_grad():
-        logits = model.matcher(q_desc, q_xyz, c_desc, c_xyz, *summaries)
+        logits = model.matcher(q_desc, q_xyz, c_desc, c_xyz, *summaries, scores=scores)
         distances = torch.cdist(q_xyz, c_xyz) if len(c_xyz) else q_xyz.new_zeros(len(q_xyz), 0)
         probs = match_probabilities(logits, distances, model.matcher.config.match_radius)
     return greedy_assign(probs.numpy())

@@ -18,7 +18,7 @@ from fruitpipe.matcher.encoder import DEFAULT_CHANNELS, FruitEncoder
 from fruitpipe.matcher.network import AttentionMatcher
 from fruitpipe.matcher.settings import NetworkConfig, SupportConfig
 
-FORMAT = "fruitpipe-matcher-2"
+FORMAT = "fruitpipe-matcher-3"
 
 
 class ReidModel(nn.Module):
@@ -69,3 +69,35 @@ def load_model(path: str | Path) -> tuple[ReidModel, dict]:
     model.load_state_dict(payload["state_dict"])
     model.eval()
     return model, payload["info"]
+
+
+# What a model's weights are bound to: the support's scale and the network's shapes and inputs.
+# Match-time choices (match radius, the priors' centre, dropout) may differ from training.
+FITTED_KNOBS = {
+    "support": ("radius", "voxel_size"),
+    "network": (
+        "descriptor_dim",
+        "model_dim",
+        "ff_dim",
+        "heads",
+        "pe_frequencies",
+        "pe_scale",
+        "fruit_summary",
+    ),
+}
+
+
+def check_fits(path: str | Path, model: ReidModel, support: dict, network: dict) -> None:
+    """Refuse a model whose support scale or network (:data:`FITTED_KNOBS`) is not the config's
+    ``matcher.support`` / ``matcher.network``: its descriptors and weights would be read as
+    something they never learned."""
+    trained = {"support": model.support.to_dict(), "network": model.matcher.config.to_dict()}
+    wanted = {"support": support, "network": network}
+    for section, keys in FITTED_KNOBS.items():
+        for key in keys:
+            if trained[section][key] != wanted[section][key]:
+                raise input_error(
+                    path,
+                    f"model {key} {trained[section][key]}, but config matcher.{section}.{key} is "
+                    f"{wanted[section][key]}",
+                )

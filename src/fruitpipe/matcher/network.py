@@ -26,13 +26,21 @@ log-likelihood of how a fruit changes in a week. :meth:`AttentionMatcher.init_su
 starts it from the true matches of the training pairs — μ their median change (fruit grow
 and redden), ``w = 1 / 2s²`` with s the scaled median absolute deviation, and the cap
 ``c = (3s)²`` so that one badly observed feature (a fruit seen by three points) costs at most
-4.5 rather than vetoing the match. The weights stay learnable.
+4.5 rather than vetoing the match. The weights stay learnable. With config
+``matcher.network.summary_centre: pair`` (the default) μ is re-estimated for every scored
+pair from its own confident mutual nearest neighbours (:mod:`fruitpipe.matcher.pair_prior`),
+in training as in use, so a season whose fruit ripen faster than the labelled week's
+is not penalised for it; the fitted μ is the fallback when too few pairs are confident.
 
 Optional spatial prior (config ``matcher.network.spatial_prior``): a learned, non-negative
 weight β adds ``−β (‖c_q − c_j‖ / h)²`` to each candidate's logit, a fused score of learned
 similarity and proximity. β starts from the Gaussian fitted to the training pairs' true
 motions (:meth:`AttentionMatcher.init_prior`), so the network has the nearest-neighbour
 cue at its right strength from the first step and learns what proximity cannot tell.
+
+Three read-outs (``scores``): ``fused`` (the method ``attention``: learned logit minus both
+priors), ``priors`` (the method ``priors``: the two priors alone, the network never runs) and
+``network`` (the learned logit alone, for benchmarks); each has its own no-match bias.
 
 No-match calibration: a scalar ``no_match_bias`` (a buffer, saved with the weights) is
 added to the no-match logit. Training chooses it after the weights, by the mF1 of the
@@ -48,9 +56,13 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from fruitpipe.matcher.pair_prior import pair_centre
 from fruitpipe.matcher.posenc import positional_encoding
 from fruitpipe.matcher.settings import NetworkConfig
-from fruitpipe.matcher.summary import FEATURES, pair_features
+from fruitpipe.matcher.summary import FEATURES, pair_features, summary_features
+
+#: The read-outs of :meth:`AttentionMatcher.forward`, and the buffer of each one's no-match bias.
+SCORES = {"fused": "no_match_bias", "priors": "priors_no_match_bias", "network": "network_no_match_bias"}
 
 
 class AttentionMatcher(nn.Module):
@@ -73,7 +85,10 @@ class AttentionMatcher(nn.Module):
         self.head = nn.Linear(config.model_dim, 1)
         # softplus(0.5413) == 1.0 until :meth:`init_prior` fits it to the training motion.
         self.prior_weight = nn.Parameter(torch.tensor(0.5413)) if config.spatial_prior else None
-        self.register_buffer("no_match_bias", torch.tensor(0.0))
+        for bias in SCORES.values():
+            self.register_buffer(bias, torch.tensor(0.0))
+        if config.summary_centre not in ("pair", "training"):
+            raise ValueError(f"summary_centre must be pair or training, got {config.summary_centre!r}")
         if config.summary_prior and not config.fruit_summary:
             raise ValueError("the summary prior needs fruit_summary on")
         # Until :meth:`init_summary_prior`: centre 0 and unit scale (w = softplus(-0.4328) = 1/2, cap 3²).
@@ -109,6 +124,28 @@ class AttentionMatcher(nn.Module):
             self.summary_cap.copy_((3.0 * scale).square())
             self.summary_weight.copy_(_inverse_softplus(1.0 / (2.0 * scale.double().square())).float())
 
+    def bias(self, scores: str) -> torch.Tensor:
+        """The no-match bias buffer of read-out ``scores`` (see :data:`SCORES`)."""
+        if scores not in SCORES:
+            raise ValueError(f"unknown scores {scores!r} (one of {', '.join(SCORES)})")
+        return getattr(self, SCORES[scores])
+
+    def centre_for(
+        self, dist: torch.Tensor, query_summary: torch.Tensor, cand_summary: torch.Tensor
+    ) -> tuple[torch.Tensor, int | None]:
+        """μ of the summary prior for one pair and the number of confident pairs behind it
+        (None when μ is the training one by config)."""
+        if self.config.summary_centre == "training":
+            return self.summary_centre, None
+        return pair_centre(
+            dist,
+            summary_features(query_summary),
+            summary_features(cand_summary),
+            self.config.match_radius,
+            self.summary_centre,
+            self.config.summary_centre_min_pairs,
+        )
+
     def summary_weights(self) -> list[float] | None:
         """The current weights w of the summary prior (None when it is off)."""
         return None if self.summary_weight is None else F.softplus(self.summary_weight.detach()).tolist()
@@ -125,15 +162,20 @@ class AttentionMatcher(nn.Module):
         cand_xyz: torch.Tensor,
         query_summary: torch.Tensor | None = None,
         cand_summary: torch.Tensor | None = None,
+        scores: str = "fused",
     ) -> torch.Tensor:
         """Score queries (A, z) at centres (A, 3) against candidates (B, z) at (B, 3).
 
         ``query_summary`` (A, 5) and ``cand_summary`` (B, 5) are the fruit summaries, needed
-        when the config's ``fruit_summary`` is on.
+        when the config's ``fruit_summary`` is on. ``scores``: the read-out (:data:`SCORES`).
         """
         cfg = self.config
+        bias = self.bias(scores)
         if cfg.fruit_summary and (query_summary is None or cand_summary is None):
             raise ValueError("this matcher uses fruit summaries: pass query_summary and cand_summary")
+        use_priors = scores != "network"
+        if scores == "priors" and self.prior_weight is None and self.summary_weight is None:
+            raise ValueError("priors scoring needs spatial_prior or summary_prior on")
         a, b = query_desc.shape[0], cand_desc.shape[0]
         if a == 0:
             return query_desc.new_zeros(0, b + 1)
@@ -145,39 +187,57 @@ class AttentionMatcher(nn.Module):
         order = torch.sort((~near).to(torch.int8), dim=1, stable=True).indices[:, :k]
         slot_valid = torch.arange(k, device=counts.device)[None, :] < counts[:, None]
 
-        offsets = query_xyz[:, None, :] - cand_xyz[order]  # (A, k, 3)
-        pairs = torch.cat([query_desc[:, None, :].expand(a, k, -1), cand_desc[order]], dim=-1)
-        pairs = pairs + positional_encoding(offsets, cfg.pe_frequencies, cfg.pe_scale, pairs.shape[-1])
-        if cfg.fruit_summary:
-            summary_rows = pair_features(query_summary, cand_summary[order])
-            pairs = torch.cat([pairs, summary_rows], dim=-1)
-        tokens = torch.cat([pairs.new_zeros(a, 1, pairs.shape[-1]), pairs], dim=1)  # (A, k+1, row)
         valid = torch.cat([slot_valid.new_ones(a, 1), slot_valid], dim=1)
-
-        packed = F.leaky_relu(self.embed_norm(self.embed(tokens[valid])))
-        hidden = packed.new_zeros(a, k + 1, cfg.model_dim)
-        hidden[valid] = packed
-        hidden = self.attention(hidden, src_key_padding_mask=~valid)
-        packed_logits = self.head(F.leaky_relu(self.head_norm(hidden[valid]))).squeeze(-1)
-
-        slot_logits = packed_logits.new_full((a, k + 1), float("-inf"))
-        slot_logits[valid] = packed_logits
+        slot_logits = query_xyz.new_full((a, k + 1), float("-inf"))
+        if scores == "priors":  # no learned logit: every valid slot starts at 0
+            slot_logits[valid] = 0.0
+        else:
+            slot_logits[valid] = self._learned_logits(
+                query_desc, query_xyz, cand_desc, cand_xyz, query_summary, cand_summary, order, valid
+            )
         penalty = slot_logits.new_zeros(a, k)
-        if self.prior_weight is not None:
+        if use_priors and self.prior_weight is not None:
             near_dist = torch.gather(dist, 1, order) / cfg.match_radius
             penalty = penalty + F.softplus(self.prior_weight) * near_dist.square()
-        if self.summary_weight is not None:
-            change = summary_rows[..., 2 * FEATURES :] - self.summary_centre
-            capped = torch.minimum(change.square(), self.summary_cap)
+        if use_priors and self.summary_weight is not None:
+            centre, _ = self.centre_for(dist, query_summary, cand_summary)
+            change = summary_features(query_summary)[:, None, :] - summary_features(cand_summary[order])
+            capped = torch.minimum((change - centre).square(), self.summary_cap)
             penalty = penalty + (F.softplus(self.summary_weight) * capped).sum(-1)
         if k:
             slot_logits = torch.cat([slot_logits[:, :1], slot_logits[:, 1:] - penalty], dim=1)
 
         logits = slot_logits.new_full((a, b + 1), float("-inf"))
-        logits[:, 0] = slot_logits[:, 0] + self.no_match_bias
+        logits[:, 0] = slot_logits[:, 0] + bias
         rows = torch.arange(a, device=order.device)[:, None].expand(a, k)
         logits[rows[slot_valid], order[slot_valid] + 1] = slot_logits[:, 1:][slot_valid]
         return logits
+
+    def _learned_logits(
+        self,
+        query_desc: torch.Tensor,
+        query_xyz: torch.Tensor,
+        cand_desc: torch.Tensor,
+        cand_xyz: torch.Tensor,
+        query_summary: torch.Tensor | None,
+        cand_summary: torch.Tensor | None,
+        order: torch.Tensor,
+        valid: torch.Tensor,
+    ) -> torch.Tensor:
+        """The network's logit of every valid slot (no-match first per query), packed."""
+        cfg = self.config
+        a, k = order.shape
+        offsets = query_xyz[:, None, :] - cand_xyz[order]  # (A, k, 3)
+        pairs = torch.cat([query_desc[:, None, :].expand(a, k, -1), cand_desc[order]], dim=-1)
+        pairs = pairs + positional_encoding(offsets, cfg.pe_frequencies, cfg.pe_scale, pairs.shape[-1])
+        if cfg.fruit_summary:
+            pairs = torch.cat([pairs, pair_features(query_summary, cand_summary[order])], dim=-1)
+        tokens = torch.cat([pairs.new_zeros(a, 1, pairs.shape[-1]), pairs], dim=1)  # (A, k+1, row)
+        packed = F.leaky_relu(self.embed_norm(self.embed(tokens[valid])))
+        hidden = packed.new_zeros(a, k + 1, cfg.model_dim)
+        hidden[valid] = packed
+        hidden = self.attention(hidden, src_key_padding_mask=~valid)
+        return self.head(F.leaky_relu(self.head_norm(hidden[valid]))).squeeze(-1)
 
 
 def _inverse_softplus(x: torch.Tensor) -> torch.Tensor:

@@ -40,6 +40,8 @@ class NetworkConfig:
     spatial_prior: bool
     fruit_summary: bool
     summary_prior: bool  # needs fruit_summary
+    summary_centre: str  # "pair" | "training" (matcher.pair_prior)
+    summary_centre_min_pairs: int
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -8,7 +8,12 @@ cosine to 0, so the late checkpoints that validation picks from are settled weig
 than one noisy step each. Every ``eval_every`` steps the model matches the
 validation parts (no augmentation, greedy batch matching) and the weights with the best
 validation **mF1** are kept — the score the method is judged by; with a few dozen
-validation fruit the score often plateaus, and a tie goes to the later step.
+validation fruit the score often plateaus, and a tie goes to the later step. A split
+without new fruit would leave F1n undefined and the choice blind to the no-match decision,
+so such a split gets new and picked fruit made by dropping a seeded share of each side
+(:func:`fruitpipe.matcher.data.with_negatives`), as do the pairs the no-match biases are
+calibrated on. Besides the fused read-out's bias, the ``priors`` and ``network`` read-outs
+get their own (:data:`fruitpipe.matcher.network.SCORES`).
 """
 
 from __future__ import annotations
@@ -22,7 +27,15 @@ import torch
 
 from fruitpipe.assign import greedy_assign
 from fruitpipe.log import log
-from fruitpipe.matcher.data import MotionModel, Pair, augment_pair, sample_window, self_pair, split_along_row
+from fruitpipe.matcher.data import (
+    MotionModel,
+    Pair,
+    augment_pair,
+    sample_window,
+    self_pair,
+    split_along_row,
+    with_negatives,
+)
 from fruitpipe.matcher.encoder import DEFAULT_CHANNELS, encode_supports
 from fruitpipe.matcher.infer import chosen_ids, encode, match
 from fruitpipe.matcher.losses import matching_loss
@@ -35,9 +48,12 @@ from fruitpipe.metrics.reid import reid_counts, reid_scores
 #: No-match biases tried by :func:`calibrate_no_match` (logit units; the fused priors put a
 #: candidate at the match radius some 10-15 logits down, so the grid spans that much).
 BIAS_GRID = np.round(np.arange(-16.0, 16.0 + 1e-9, 0.25), 2)
+#: Share of the fruit seen in both sessions made new, and as many made picked, when the
+#: validation or calibration pairs hold no new fruit (data.with_negatives).
+NEGATIVE_SHARE = 0.2
 
 
-def validation_counts(model: ReidModel, pairs: Sequence[Pair]) -> dict[str, int]:
+def validation_counts(model: ReidModel, pairs: Sequence[Pair], scores: str = "fused") -> dict[str, int]:
     """CM/MM/FM/TN/FN of greedy matching summed over the pairs (un-augmented)."""
     total = {"CM": 0, "MM": 0, "FM": 0, "TN": 0, "FN": 0}
     for pair in pairs:
@@ -51,6 +67,7 @@ def validation_counts(model: ReidModel, pairs: Sequence[Pair]) -> dict[str, int]
             pair.previous.centres,
             pair.current.summary,
             pair.previous.summary,
+            scores,
         )
         pred = chosen_ids(choice, pair.previous.fruit_id)
         gt = np.where(np.isin(pair.current.fruit_id, pair.previous.fruit_id), pair.current.fruit_id, 0)
@@ -59,21 +76,21 @@ def validation_counts(model: ReidModel, pairs: Sequence[Pair]) -> dict[str, int]
     return total
 
 
-def validation_mf1(model: ReidModel, pairs: Sequence[Pair]) -> float:
-    """Validation mF1 in [0, 1]."""
-    return reid_scores(validation_counts(model, pairs))["mF1"]
+def validation_mf1(model: ReidModel, pairs: Sequence[Pair], scores: str = "fused") -> float:
+    """Validation mF1 in [0, 1] (pairs given by :func:`with_negatives`, so F1n is defined)."""
+    return reid_scores(validation_counts(model, pairs, scores))["mF1"]
 
 
 def calibrate_no_match(
-    model: ReidModel, pairs: Sequence[Pair], grid: np.ndarray = BIAS_GRID
+    model: ReidModel, pairs: Sequence[Pair], grid: np.ndarray = BIAS_GRID, scores: str = "fused"
 ) -> tuple[float, list[dict]]:
-    """Set the matcher's no-match bias to the grid value with the best mF1 on ``pairs``.
+    """Set the no-match bias of read-out ``scores`` to the grid value with the best mF1 on ``pairs``.
 
     Logits are computed once (the bias only shifts column 0), so the sweep is cheap. Among
     equally good biases the one closest to 0 wins: the smallest change to what training
     learned. Returns the chosen bias and the sweep (bias, mF1) for the summary.
     """
-    model.matcher.no_match_bias.zero_()
+    model.matcher.bias(scores).zero_()
     cases = []
     for pair in pairs:
         prev_desc = torch.as_tensor(encode(model, pair.previous.supports))
@@ -81,7 +98,7 @@ def calibrate_no_match(
         q_xyz = torch.tensor(pair.current.centres, dtype=torch.float32)
         c_xyz = torch.tensor(pair.previous.centres, dtype=torch.float32)
         with torch.no_grad():
-            logits = model.matcher(cur_desc, q_xyz, prev_desc, c_xyz, *_summaries(pair))
+            logits = model.matcher(cur_desc, q_xyz, prev_desc, c_xyz, *_summaries(pair), scores=scores)
         distances = torch.cdist(q_xyz, c_xyz) if len(c_xyz) else q_xyz.new_zeros(len(q_xyz), 0)
         gt = np.where(np.isin(pair.current.fruit_id, pair.previous.fruit_id), pair.current.fruit_id, 0)
         cases.append((logits, distances, gt, pair.previous.fruit_id))
@@ -98,7 +115,7 @@ def calibrate_no_match(
         sweep.append({"bias": float(bias), "mF1": reid_scores(total)["mF1"]})
     best = max(s["mF1"] for s in sweep)
     chosen = min((s["bias"] for s in sweep if s["mF1"] == best), key=abs)
-    model.matcher.no_match_bias.fill_(chosen)
+    model.matcher.bias(scores).fill_(chosen)
     return chosen, sweep
 
 
@@ -137,6 +154,22 @@ def _summaries(pair: Pair) -> tuple[torch.Tensor | None, torch.Tensor | None]:
     )
 
 
+def _scorable(pairs: list[Pair], seed: int, what: str) -> tuple[list[Pair], bool]:
+    """``pairs`` with new and picked fruit made when they hold no new fruit (logged), and
+    whether they were made."""
+    scored, made = with_negatives(pairs, NEGATIVE_SHARE, seed)
+    if made:
+        log.info(
+            "%s: no new fruit, so F1n would be undefined; now %d new and %d unmatched previous "
+            "fruit (seed %d)",
+            what,
+            sum(len(p.current) - int((p.target > 0).sum()) for p in scored),
+            sum(len(p.previous) - int((p.target > 0).sum()) for p in scored),
+            seed,
+        )
+    return scored, made
+
+
 def _step_loss(model: ReidModel, pair: Pair, cfg: MatcherTraining):
     n_prev = len(pair.previous)
     desc = encode_supports(
@@ -159,8 +192,12 @@ def train_model(
     matcher: NetworkConfig,
     cfg: MatcherTraining,
     channels: Sequence[int] = DEFAULT_CHANNELS,
+    init: ReidModel | None = None,
 ) -> tuple[ReidModel, dict]:
-    """Train on the spatial training parts of ``pairs``; returns the best model and a summary."""
+    """Train on the spatial training parts of ``pairs``; returns the best model and a summary.
+
+    ``init`` (e.g. the shipped model) fine-tunes: its weights and fitted priors are the start and,
+    scored as step 0, the model to beat on validation."""
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     splits = [split_along_row(p, cfg.val_fraction) for p in pairs]
@@ -168,11 +205,16 @@ def train_model(
     val_parts = [v for _, v in splits if len(v.current)]
     if not train_parts or not val_parts:
         raise ValueError("the spatial split left no training or no validation fruit")
-    model = ReidModel(support, matcher, channels)
-    variance = motion_variance(train_parts, matcher.match_radius)
-    if variance > 0:
-        model.matcher.init_prior(variance)
-    model.matcher.init_summary_prior(summary_changes(train_parts, matcher.match_radius))
+    val_parts, val_made = _scorable(val_parts, cfg.seed, "validation split")
+    calibration, _ = _scorable(list(pairs), cfg.seed + 1, "no-match calibration pairs")
+    model = ReidModel(support, matcher, init.channels if init is not None else channels)
+    if init is not None:
+        model.load_state_dict(init.state_dict())
+    else:
+        variance = motion_variance(train_parts, matcher.match_radius)
+        if variance > 0:
+            model.matcher.init_prior(variance)
+        model.matcher.init_summary_prior(summary_changes(train_parts, matcher.match_radius))
     motion = MotionModel.observed(train_parts, matcher.match_radius)
     sessions = [side for p in train_parts for side in (p.previous, p.current) if len(side)]
     optimiser = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -181,7 +223,7 @@ def train_model(
     initial = validation_mf1(model, val_parts)
     best, best_step, best_state = initial, 0, copy.deepcopy(model.state_dict())
     history = [{"step": 0, "val_mF1": initial}]
-    log.info("untrained validation mF1 %.3f", initial)
+    log.info("%s validation mF1 %.3f", "initial (fine-tuning)" if init is not None else "untrained", initial)
     start = time.perf_counter()
     for step in range(1, cfg.steps + 1):
         model.train()
@@ -221,7 +263,12 @@ def train_model(
                 best, best_step, best_state = score, step, copy.deepcopy(model.state_dict())
     model.load_state_dict(best_state)
     model.eval()
-    bias, sweep = calibrate_no_match(model, pairs)
+    bias, sweep = calibrate_no_match(model, calibration)
+    read_out_biases = {
+        scores: calibrate_no_match(model, calibration, scores=scores)[0]
+        for scores in ("priors", "network")
+        if scores != "priors" or matcher.spatial_prior or matcher.summary_prior
+    }
     calibrated = validation_mf1(model, val_parts)
     log.info(
         "no-match bias %+.2f (whole pairs mF1 %.3f): validation mF1 %.3f -> %.3f",
@@ -239,6 +286,8 @@ def train_model(
         "best_val_mF1": best,
         "best_step": best_step,
         "no_match_bias": bias,
+        "read_out_no_match_bias": read_out_biases,
+        "val_negatives_made": val_made,
         "calibrated_val_mF1": calibrated,
         "bias_sweep": sweep,
         "val_counts": validation_counts(model, val_parts),

@@ -4,7 +4,12 @@ Each row is a current fruit with two labels: ``gt`` (the previous fruit it truly
 0 = a new fruit) and ``pred`` (the previous fruit the matcher chose, 0 = no match).
 TN: both 0; FM: gt 0, pred some; CM: pred == gt != 0; MM: both some, different;
 FN: gt some, pred 0. ``F1p = 2CM/(2CM+MM+FM+FN)``, ``F1n = 2TN/(2TN+FM+FN)``,
-``mF1 = (F1p+F1n)/2`` (an F1 with a zero denominator is 0).
+``mF1 = (F1p+F1n)/2``. An F1 whose denominator is 0 is *undefined*: F1n of a pair with no
+new fruit where none was called new, F1p of one where nothing was re-found, matched or
+missed. Reported scores (:func:`score_rows`, :func:`summary_table`) make it NaN (an empty
+CSV cell), and mF1 with it, since half of the pair's outcomes were never tested; the pooled
+``session = all`` rows score summed counts and so are almost always defined. Objectives
+that rank settings (threshold tuning) keep 0, which leaves the ranking unchanged.
 
 Protocols: ``reference`` ignores ground-truth fruit that segmentation missed (as the
 paper's code); ``strict`` adds every missed ground-truth fruit that had a predecessor
@@ -12,6 +17,8 @@ as an FN, since that fruit's history is lost to the grower.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pandas as pd
@@ -41,16 +48,25 @@ def reid_counts(gt: np.ndarray, pred: np.ndarray) -> dict[str, int]:
     }
 
 
-def reid_scores(counts: dict[str, float]) -> dict[str, float]:
-    """F1p, F1n and mF1 as fractions in [0, 1] from the five counts."""
+def reid_scores(counts: dict[str, float], undefined: float = 0.0) -> dict[str, float]:
+    """F1p, F1n and mF1 as fractions in [0, 1] from the five counts.
+
+    ``undefined`` is the value of an F1 with a zero denominator: NaN for reported scores
+    (mF1 is then NaN too), 0 for objectives that must stay comparable numbers.
+    """
     cm, mm, fm, tn, fn = (counts[c] for c in COUNT_COLUMNS)
-    f1p = _ratio(2 * cm, 2 * cm + mm + fm + fn)
-    f1n = _ratio(2 * tn, 2 * tn + fm + fn)
+    f1p = _ratio(2 * cm, 2 * cm + mm + fm + fn, undefined)
+    f1n = _ratio(2 * tn, 2 * tn + fm + fn, undefined)
     return {"F1p": f1p, "F1n": f1n, "mF1": (f1p + f1n) / 2}
 
 
-def _ratio(num: float, den: float) -> float:
-    return float(num) / float(den) if den > 0 else 0.0
+def reported_scores(counts: dict[str, float]) -> dict[str, float]:
+    """F1p, F1n and mF1 in percent, NaN where undefined (as written to results/reid_metrics.csv)."""
+    return {k: 100.0 * v for k, v in reid_scores(counts, undefined=math.nan).items()}
+
+
+def _ratio(num: float, den: float, undefined: float) -> float:
+    return float(num) / float(den) if den > 0 else undefined
 
 
 def pair_labels(
@@ -85,7 +101,7 @@ def score_rows(
     for protocol in PROTOCOLS:
         gt, pred = pair_labels(previous_ids, truth, chosen, missed, protocol)
         counts = reid_counts(gt, pred)
-        scores = {k: 100.0 * v for k, v in reid_scores(counts).items()}
+        scores = reported_scores(counts)
         rows.append({**keys, "protocol": protocol, **counts, **scores})
     return pd.DataFrame(rows, columns=ROW_COLUMNS)
 
@@ -142,12 +158,14 @@ def summary_table(rows: pd.DataFrame) -> pd.DataFrame:
     Per method, instances source, level and protocol, the ``session = all`` row sums the
     pairs' counts and scores the pooled counts; per method, instances source, session and
     protocol, the ``avg`` row averages counts and scores over the IoU levels (as in the
-    paper's table; none for ground-truth instances, which have only level ``GT``).
+    paper's table; none for ground-truth instances, which have only level ``GT``); a score
+    undefined at every level stays NaN, otherwise the average is over the levels where it
+    is defined.
     """
     pooled = []
     for keys, group in rows.groupby(["method", "instances", "level", "protocol"], sort=False):
         counts = {c: int(group[c].sum()) for c in COUNT_COLUMNS}
-        scores = {k: 100.0 * v for k, v in reid_scores(counts).items()}
+        scores = reported_scores(counts)
         pooled.append(
             {
                 **dict(zip(["method", "instances", "level", "protocol"], keys)),

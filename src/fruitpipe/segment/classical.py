@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from fruitpipe.errors import input_error
 from fruitpipe.geometry.voxel_grid import occupied_voxels, voxel_means
 from fruitpipe.metrics.panoptic import PanopticEvaluator
 
@@ -117,10 +118,17 @@ def segment_classical(
 
 
 def tune(
-    sessions: list[tuple[VoxelFeatures, np.ndarray]], n_trials: int, seed: int, min_points: int = 20
+    sessions: list[tuple[VoxelFeatures, np.ndarray]],
+    n_trials: int,
+    seed: int,
+    min_points: int = 20,
+    start: ClassicalParams | None = None,
 ) -> tuple[ClassicalParams, list[dict[str, float]]]:
     """Optuna search of :data:`SEARCH_SPACE` maximising pooled fruit PQ over ``sessions``
-    (each: features, ground-truth instance ids). Returns the best params and every trial."""
+    (each: features, ground-truth instance ids). Returns the best params and every trial.
+
+    ``start`` (e.g. the shipped, pretrained parameters) is tried first after the defaults, so
+    fine-tuning never ends below it on these sessions."""
     import optuna
 
     def objective(trial: optuna.Trial) -> float:
@@ -139,6 +147,33 @@ def tune(
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(direction="maximize", sampler=optuna.samplers.TPESampler(seed=seed))
     study.enqueue_trial(asdict(ClassicalParams()))
+    if start is not None:
+        study.enqueue_trial(asdict(start))
     study.optimize(objective, n_trials=n_trials)
     trials = [{"trial": t.number, "fruit_PQ": 100 * (t.value or 0.0), **t.params} for t in study.trials]
     return ClassicalParams(**study.best_params), trials
+
+
+def read_params(
+    path: str, voxel_size: float | None = None, key: str = ""
+) -> tuple[ClassicalParams, float, int]:
+    """``(params, voxel size, neighbours)`` of a JSON written by ``segment baseline-tune``.
+
+    With ``voxel_size`` (the config's, named ``key``), parameters tuned at another voxel size
+    are refused: the rules' thresholds are per voxel."""
+    import json
+    from pathlib import Path
+
+    try:
+        saved = json.loads(Path(path).read_text())
+        params = ClassicalParams(**saved["params"])
+        saved_voxel, neighbours = float(saved["voxel_size"]), int(saved["neighbours"])
+    except FileNotFoundError as exc:
+        raise input_error(path, "no such file") from exc
+    except (ValueError, KeyError, TypeError) as exc:
+        raise input_error(path, f"not a classical-baseline parameter file ({exc})") from exc
+    if voxel_size is not None and not np.isclose(saved_voxel, voxel_size):
+        raise input_error(
+            path, f"tuned at voxel size {saved_voxel:g} m, but config {key} is {voxel_size:g} m"
+        )
+    return params, saved_voxel, neighbours

@@ -27,6 +27,8 @@ from fruitpipe.segment.loss import segmentation_loss
 from fruitpipe.segment.model import PanopticNet
 from fruitpipe.segment.settings import SegmentConfig, to_dict
 
+FORMAT = "fruitpipe-segmenter/1"  # the checkpoint layout below; loaders refuse any other
+
 
 @dataclass
 class TrainResult:
@@ -44,6 +46,7 @@ class TrainResult:
     def checkpoint(self) -> dict:
         """Weights plus the configuration they were trained with."""
         return {
+            "format": FORMAT,
             "state_dict": self.state_dict,
             "config": to_dict(self.config),
             "bandwidth": self.bandwidth,
@@ -87,9 +90,17 @@ def _score(
 
 
 def train_segmenter(
-    train: list[PointTable], val: list[PointTable], cfg: SegmentConfig, min_points: int = 20
+    train: list[PointTable],
+    val: list[PointTable],
+    cfg: SegmentConfig,
+    min_points: int = 20,
+    init: dict | None = None,
 ) -> TrainResult:
-    """Train the network (see module doc); ``min_points`` is the evaluator's threshold."""
+    """Train the network (see module doc); ``min_points`` is the evaluator's threshold.
+
+    ``init`` (a state dict, e.g. the shipped model's) fine-tunes: training starts from it, and
+    it is scored on val before the first epoch (epoch 0), so fine-tuning keeps it unless an
+    epoch does better."""
     start = time.perf_counter()
     tc = cfg.train
     torch.manual_seed(tc.seed)
@@ -97,10 +108,19 @@ def train_segmenter(
     scenes = [scene_from_points(t) for t in train]
     val_rows = _val_rows(val, cfg)
     net = PanopticNet(cfg.model)
+    if init is not None:
+        net.load_state_dict(init)
     opt = torch.optim.AdamW(net.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     schedule = torch.optim.lr_scheduler.ExponentialLR(opt, gamma=tc.lr_decay)
     best_state, best_pq, best_epoch = copy.deepcopy(net.state_dict()), -1.0, -1
     history = []
+    if init is not None and val_rows:
+        net.eval()
+        outputs = [predict_tiles(net, r.xyz, r.rgb, r.tiles) for r in val_rows]
+        best_pq = _score(val_rows, outputs, cfg.infer.bandwidth, cfg, min_points).scores()["fruit"].pq
+        best_epoch = 0
+        history.append({"epoch": 0, "val_fruit_PQ": 100 * best_pq})
+        log.info("epoch 0 (the initial weights): val_fruit_PQ %.4g", 100 * best_pq)
     for epoch in range(tc.epochs):
         net.train()
         losses = []
@@ -169,6 +189,8 @@ def load_segmenter(checkpoint: dict) -> tuple[PanopticNet, SegmentConfig, float]
     """Rebuild the network from a checkpoint: ``(net in eval mode, config, bandwidth)``."""
     from fruitpipe.segment.settings import segment_config
 
+    if checkpoint.get("format") != FORMAT:
+        raise FruitpipeError(f"format {checkpoint.get('format')!r}, expected {FORMAT!r}")
     cfg = segment_config(checkpoint["config"], "checkpoint config")
     net = PanopticNet(cfg.model)
     net.load_state_dict(checkpoint["state_dict"])
@@ -183,8 +205,19 @@ def load_checkpoint(path: str) -> tuple[PanopticNet, SegmentConfig, float]:
         return load_segmenter(checkpoint)
     except FileNotFoundError as exc:
         raise input_error(path, "no such file") from exc
-    except FruitpipeError:
-        raise
+    except FruitpipeError as exc:
+        raise input_error(path, f"not a segmenter checkpoint of this version ({exc})") from exc
     except (KeyError, TypeError, RuntimeError, pickle.UnpicklingError, EOFError, AttributeError) as exc:
         first_line = (str(exc).strip().splitlines() or [""])[0][:120]
         raise input_error(path, f"not a segmenter checkpoint ({type(exc).__name__}: {first_line})") from exc
+
+
+def check_fits(path: str, cfg: SegmentConfig, model: dict, key: str, whole: bool = False) -> None:
+    """Refuse a checkpoint that does not fit the config's network block ``model`` (named ``key``):
+    its voxel size (the scale the weights learned), or with ``whole`` every architecture knob
+    (fine-tuning builds the config's network and loads the weights into it)."""
+    trained = to_dict(cfg)["model"]
+    names = sorted(model) if whole else ["voxel_size"]
+    for name in names:
+        if trained[name] != model[name]:
+            raise input_error(path, f"model {name} {trained[name]}, but config {key}.{name} is {model[name]}")

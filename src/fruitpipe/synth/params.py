@@ -202,3 +202,28 @@ def with_overrides(base: SynthParams, overrides: Mapping[str, Any] | None) -> Sy
 def scheduled(values: tuple[float, ...], transition: int) -> float:
     """A per-transition schedule's value (transition 0: first to second session; the last repeats)."""
     return values[min(transition, len(values) - 1)]
+
+
+@dataclass(frozen=True)
+class PlannedSession:
+    """Name, date, role and file format of one session, known before the season is generated."""
+
+    name: str
+    date: str
+    role: str
+    format: str
+
+
+def planned_sessions(params: SynthParams) -> list[PlannedSession]:
+    """Every session a season of these parameters has, without simulating it (the workflow plans
+    its jobs from it; the generator names its sessions from it)."""
+    start = dt.date.fromisoformat(params.start_date)
+    return [
+        PlannedSession(
+            name=f"week{i + 1}",
+            date=(start + dt.timedelta(days=i * params.days_between_sessions)).isoformat(),
+            role=params.roles[min(i, len(params.roles) - 1)],
+            format=params.formats[i % len(params.formats)],
+        )
+        for i in range(params.n_sessions)
+    ]

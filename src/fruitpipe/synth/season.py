@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import datetime as dt
 from dataclasses import dataclass
 
 import numpy as np
 
 from fruitpipe.io.points import PointTable
 from fruitpipe.log import progress, timed
-from fruitpipe.synth.params import SynthParams
+from fruitpipe.synth.params import SynthParams, planned_sessions
 from fruitpipe.synth.scanner import Light, Scan, misalignment, scan_session, to_frame
 from fruitpipe.synth.scene import FruitPose, simulate
 
@@ -58,21 +57,21 @@ def generate_season(params: SynthParams, seed: int) -> Season:
     )
     with timed(f"simulating {params.n_sessions} sessions of a {params.row_length:g} m row"):
         scenes = simulate(params, np.random.default_rng(streams[0]))
-    start = dt.date.fromisoformat(params.start_date)
+    plan = planned_sessions(params)
     sessions = []
     jobs = list(zip(scenes, streams[1:], misalign_streams))
     for scene, stream, misalign_stream in progress(jobs, desc="scanning", total=len(jobs)):
-        i = scene.index
-        name = f"week{i + 1}"
+        planned = plan[scene.index]
+        name = planned.name
         to_row = misalignment(params, np.random.default_rng(misalign_stream))
         with timed(f"scanning {name} ({len(scene.fruits)} fruit)"):
             scans, light = scan_session(scene, params, np.random.default_rng(stream), to_row)
         sessions.append(
             Session(
                 name=name,
-                date=(start + dt.timedelta(days=i * params.days_between_sessions)).isoformat(),
-                role=params.roles[min(i, len(params.roles) - 1)],
-                format=params.formats[i % len(params.formats)],
+                date=planned.date,
+                role=planned.role,
+                format=planned.format,
                 scans=scans,
                 to_row=to_row,
                 fruits=scene.fruits,

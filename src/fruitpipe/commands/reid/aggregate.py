@@ -1,4 +1,5 @@
-"""``fruitpipe reid aggregate``: collect per-pair, per-level scores into ``results/reid_metrics.csv``.
+"""``fruitpipe reid aggregate``: collect the per-pair scores (a row per level and protocol) into
+``results/reid_metrics.csv``.
 
 Adds, per method, instances source, level and protocol, a ``session = all`` row (counts
 summed over the pairs, F1 from the pooled counts), and per method, instances source,
@@ -12,11 +13,11 @@ from __future__ import annotations
 import argparse
 
 NAME = "aggregate"
-HELP = "gather per-level re-identification CSVs into one table with pooled and averaged rows"
+HELP = "gather per-pair re-identification CSVs into one table with pooled and averaged rows"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("inputs", nargs="+", help="per-level CSVs written by 'fruitpipe reid evaluate'")
+    parser.add_argument("inputs", nargs="+", help="per-pair CSVs written by 'fruitpipe reid evaluate'")
     parser.add_argument("--out", required=True, help="table to write (results/reid_metrics.csv)")
 
 
@@ -42,5 +43,5 @@ def run(args: argparse.Namespace) -> int:
     table = summary_table(rows)
     with atomic_path(args.out) as tmp:
         table.to_csv(tmp, index=False, float_format="%.6g")
-    log.info("%d rows (%d per pair and level) written to %s", len(table), len(rows), args.out)
+    log.info("%d rows (%d per pair, level and protocol) written to %s", len(table), len(rows), args.out)
     return 0

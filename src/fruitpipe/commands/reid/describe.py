@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import argparse
 
+from fruitpipe.settings import add_settings_argument
+
 NAME = "describe"
 HELP = "learned fruit descriptors of a session (results/descriptors/{instances}/{session}.parquet)"
 
@@ -24,6 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the support subsampling (default 0)")
     parser.add_argument("--chunk", type=int, default=64, help="fruit encoded at once (default 64)")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    add_settings_argument(parser, "matcher.support, matcher.network (checked against the model's)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -35,14 +38,17 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.log import log, timed
     from fruitpipe.matcher.descriptors import DescriptorTable, write_descriptors
     from fruitpipe.matcher.infer import describe
-    from fruitpipe.matcher.model import load_model
+    from fruitpipe.matcher.model import check_fits, load_model
     from fruitpipe.matcher.summary import fruit_summary
+    from fruitpipe.settings import read_settings
     from fruitpipe.torch_setup import configure_torch
 
     if args.chunk < 1 or args.threads < 1:
         raise FruitpipeError(f"--chunk and --threads must be >= 1, got {args.chunk} and {args.threads}")
     configure_torch(args.threads)
     model, _ = load_model(args.model)
+    section = read_settings(args.settings, "reid describe")["matcher"]
+    check_fits(args.model, model, section["support"], section["network"])
     points = read_points(args.points)
     fruits = read_fruits(args.fruits)
     centres = fruits[["x", "y", "z"]].to_numpy(dtype=np.float64)

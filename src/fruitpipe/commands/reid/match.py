@@ -1,7 +1,10 @@
 """``fruitpipe reid match``: link a session's fruit to the previous session's with the trained matcher.
 
 ``fruitpipe reid match --model MODEL --previous DESC --current DESC --out MATCHES`` reads
-the descriptor tables ``fruitpipe reid describe`` wrote; the method is ``attention``.
+the descriptor tables ``fruitpipe reid describe`` wrote. ``--scores`` picks the read-out:
+``fused`` (default; method ``attention``: learned logit and both priors), ``priors`` (method
+``priors``: the trained spatial and summary priors alone, no network) or ``network`` (the
+learned logit alone, for benchmarks); each uses its own calibrated no-match bias.
 """
 
 from __future__ import annotations
@@ -10,6 +13,8 @@ import argparse
 
 NAME = "match"
 HELP = "match a session to the previous one with the trained matcher"
+#: The method each read-out's matches are recorded as.
+METHODS = {"fused": "attention", "priors": "priors", "network": "network"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -18,6 +23,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--current", required=True, help="current session's descriptor table")
     parser.add_argument("--out", required=True, help="matches table to write")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    parser.add_argument(
+        "--scores",
+        choices=tuple(METHODS),
+        default="fused",
+        help="fused (attention, default), priors (the fitted priors alone) or network (learned logit alone)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -45,7 +56,9 @@ def run(args: argparse.Namespace) -> int:
                 f"descriptors have {table.descriptors.shape[1]} values, the model "
                 f"expects {model.matcher.config.descriptor_dim} (describe with this model)",
             )
-    with timed(f"attention matching of {len(current)} to {len(previous)} fruit"):
+    method = METHODS[args.scores]
+    _log_centre(model, current, previous, args.scores)
+    with timed(f"{method} matching of {len(current)} to {len(previous)} fruit"):
         choice, probability = match(
             model,
             current.descriptors,
@@ -54,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
             previous.centres,
             current.summary,
             previous.summary,
+            args.scores,
         )
     prev_ids = chosen_ids(choice, previous.fruit_id).astype(float)
     prev_ids[prev_ids == 0] = -1
@@ -61,7 +75,31 @@ def run(args: argparse.Namespace) -> int:
     write_matches(
         args.out,
         matches,
-        {"method": "attention", "model": args.model, "previous": args.previous, "current": args.current},
+        {"method": method, "model": args.model, "previous": args.previous, "current": args.current},
     )
     log.info("%d of %d fruit matched, written to %s", int((prev_ids >= 0).sum()), len(matches), args.out)
     return 0
+
+
+def _log_centre(model, current, previous, scores: str) -> None:
+    """Log the summary prior's centre this pair is scored with, and where it came from."""
+    import torch
+
+    from fruitpipe.log import log
+
+    matcher = model.matcher
+    if scores == "network" or matcher.summary_weight is None or not len(current) or not len(previous):
+        return
+    q_xyz = torch.tensor(current.centres, dtype=torch.float32)
+    c_xyz = torch.tensor(previous.centres, dtype=torch.float32)
+    as_summary = lambda a: torch.tensor(a, dtype=torch.float32)  # noqa: E731
+    centre, confident = matcher.centre_for(
+        torch.cdist(q_xyz, c_xyz), as_summary(current.summary), as_summary(previous.summary)
+    )
+    fitted = centre is matcher.summary_centre
+    log.info(
+        "summary prior centre %s (%s%s)",
+        ", ".join(f"{v:+.3f}" for v in centre.tolist()),
+        "the training pair's" if fitted else "this pair's",
+        "" if confident is None else f", {confident} confident pairs",
+    )

@@ -37,6 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     add_settings_argument(parser, "reid (support, matcher, train, augment)")
     parser.add_argument("--train-seed", type=int, default=0, help="seed of the training (default 0)")
+    parser.add_argument("--init", help="model to start from (fine-tuning, e.g. models/matcher.pt)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -94,7 +95,7 @@ def _train(args: argparse.Namespace) -> int:
     from fruitpipe.io.atomic import atomic_path
     from fruitpipe.log import log, timed
     from fruitpipe.matcher.data import Pair
-    from fruitpipe.matcher.model import save_model
+    from fruitpipe.matcher.model import check_fits, load_model, save_model
     from fruitpipe.matcher.train import train_model
 
     lists = [args.previous_points, args.previous_fruits, args.current_points, args.current_fruits]
@@ -104,6 +105,10 @@ def _train(args: argparse.Namespace) -> int:
             "--current-fruits entry per training pair"
         )
     support, matcher, train = _settings(args)
+    init = None
+    if args.init:
+        init, _ = load_model(args.init)
+        check_fits(args.init, init, support.to_dict(), matcher.to_dict())
     with timed("support clouds of the training pairs"):
         pairs = [
             Pair(_load_session(pp, pf, support, train.seed), _load_session(cp, cf, support, train.seed))
@@ -111,7 +116,7 @@ def _train(args: argparse.Namespace) -> int:
         ]
     with timed(f"training the matcher for {train.steps} steps"):
         try:
-            model, info = train_model(pairs, support, matcher, train)
+            model, info = train_model(pairs, support, matcher, train, init=init)
         except ValueError as exc:
             raise FruitpipeError(str(exc)) from exc
     info["pairs"] = [

@@ -27,13 +27,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_settings_argument(parser, "baselines.nn")
     parser.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
     parser.add_argument("--out", required=True, help="JSON file with the chosen threshold")
+    parser.add_argument("--init", help="threshold file to try first (fine-tuning a shipped threshold)")
 
 
 def run(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from fruitpipe.baselines.tune import tune_threshold
+    from fruitpipe.baselines.tune import read_threshold, tune_threshold
     from fruitpipe.errors import FruitpipeError
     from fruitpipe.io.atomic import atomic_path
     from fruitpipe.io.fruits import read_fruits
@@ -56,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
                 high=nn["high"],
                 n_trials=nn["trials"],
                 seed=args.seed,
+                start=read_threshold(Path(args.init)) if args.init else None,
             )
         except ValueError as exc:
             raise FruitpipeError(str(exc)) from exc

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from fruitpipe.segment.predictions import add_prediction_outputs
 
@@ -18,22 +17,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
-
-    from fruitpipe.errors import input_error
     from fruitpipe.io.points import read_points
     from fruitpipe.log import timed
-    from fruitpipe.segment.classical import ClassicalParams, segment_classical
+    from fruitpipe.segment.classical import read_params, segment_classical
     from fruitpipe.segment.predictions import write_predictions
 
-    try:
-        saved = json.loads(Path(args.params).read_text())
-        params = ClassicalParams(**saved["params"])
-        voxel_size, neighbours = float(saved["voxel_size"]), int(saved["neighbours"])
-    except FileNotFoundError as exc:
-        raise input_error(args.params, "no such file") from exc
-    except (ValueError, KeyError, TypeError) as exc:
-        raise input_error(args.params, f"not a classical-baseline parameter file ({exc})") from exc
+    params, voxel_size, neighbours = read_params(args.params)
     points = read_points(args.points)
     with timed(f"classical segmentation of {len(points)} points"):
         instance, confidence = segment_classical(points.xyz, points.rgb, params, voxel_size, neighbours)

@@ -20,6 +20,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", required=True, help="tuned parameters (JSON)")
     parser.add_argument("--trials", help="CSV of every Optuna trial")
+    parser.add_argument("--init", help="parameters to try first (a JSON of baseline-tune: fine-tuning)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -30,19 +31,20 @@ def run(args: argparse.Namespace) -> int:
 
     from fruitpipe.io.atomic import atomic_path
     from fruitpipe.log import log, timed
-    from fruitpipe.segment.classical import tune, voxel_features
+    from fruitpipe.segment.classical import read_params, tune, voxel_features
     from fruitpipe.segment.predictions import labelled_points
     from fruitpipe.segment.settings import classical_config
     from fruitpipe.settings import read_settings
 
     section = read_settings(args.settings, "segment baseline-tune")["segment"]
     cfg = classical_config(section["classical"])
+    start = read_params(args.init, cfg.voxel_size, "segment.classical.voxel_size")[0] if args.init else None
     sessions = []
     for path in args.val:
         t = labelled_points(path)
         sessions.append((voxel_features(t.xyz, t.rgb, cfg.voxel_size, cfg.neighbours), t.instance))
     with timed(f"Optuna, {cfg.n_trials} trials"):
-        best, trials = tune(sessions, cfg.n_trials, args.seed, section["evaluate"]["min_points"])
+        best, trials = tune(sessions, cfg.n_trials, args.seed, section["evaluate"]["min_points"], start)
     score = max(t["fruit_PQ"] for t in trials)
     log.info("classical baseline: val fruit PQ %.2f with %s", score, best)
     with atomic_path(args.out) as tmp:

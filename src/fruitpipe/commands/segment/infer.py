@@ -19,7 +19,7 @@ INFER_OVERRIDES = ("tile_width", "tile_overlap", "seam_margin", "min_cluster_poi
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", required=True)
     parser.add_argument("--points", required=True)
-    add_settings_argument(parser, "segment.preset, segment.presets (the preset's infer block)")
+    add_settings_argument(parser, "segment.preset, segment.presets (the preset's model and infer blocks)")
     parser.add_argument("--threads", type=int, default=1)
     add_prediction_outputs(parser)
 
@@ -32,13 +32,14 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.segment.infer import segment_row
     from fruitpipe.segment.predictions import write_predictions
     from fruitpipe.segment.settings import select_preset
-    from fruitpipe.segment.train import load_checkpoint
+    from fruitpipe.segment.train import check_fits, load_checkpoint
     from fruitpipe.settings import read_settings
     from fruitpipe.torch_setup import configure_torch
 
     configure_torch(args.threads)
     net, cfg, bandwidth = load_checkpoint(args.model)
-    _, preset = select_preset(read_settings(args.settings, "segment infer")["segment"])
+    name, preset = select_preset(read_settings(args.settings, "segment infer")["segment"])
+    check_fits(args.model, cfg, preset["model"], f"segment.presets.{name}.model")
     # Tiles and stitching come from the settings (they may change without retraining); the
     # mean-shift bandwidth is the one the checkpoint's validation chose.
     infer = dataclasses.replace(cfg.infer, **{key: preset["infer"][key] for key in INFER_OVERRIDES})

@@ -22,6 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--out", required=True, help="checkpoint to write (results/models/segmenter.pt)")
     parser.add_argument("--bandwidth-table", required=True, help="CSV of the bandwidth grid on val")
+    parser.add_argument("--init", help="checkpoint to start from (fine-tuning, e.g. models/segmenter.pt)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -32,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.log import log, timed
     from fruitpipe.segment.predictions import labelled_points
     from fruitpipe.segment.settings import segment_config, select_preset
-    from fruitpipe.segment.train import train_segmenter
+    from fruitpipe.segment.train import check_fits, load_checkpoint, train_segmenter
     from fruitpipe.settings import read_settings
     from fruitpipe.torch_setup import configure_torch
 
@@ -41,10 +42,15 @@ def run(args: argparse.Namespace) -> int:
     cfg = segment_config(preset, f"segment.presets.{name}")
     cfg.train.seed = args.seed
     configure_torch(args.threads)
+    init = None
+    if args.init:
+        start, start_cfg, _ = load_checkpoint(args.init)
+        check_fits(args.init, start_cfg, preset["model"], f"segment.presets.{name}.model", whole=True)
+        init = start.state_dict()
     train = [labelled_points(p) for p in args.train]
     val = [labelled_points(p) for p in args.val]
     with timed(f"training on {len(train)} session(s), validating on {len(val)}"):
-        result = train_segmenter(train, val, cfg, section["evaluate"]["min_points"])
+        result = train_segmenter(train, val, cfg, section["evaluate"]["min_points"], init)
     log.info(
         "kept epoch %d (val fruit PQ %.2f), bandwidth %.4g m, %.1f s",
         result.epoch,

@@ -1,0 +1,57 @@
+# Python for rules/pretrain.smk: the family members the shipped models learn from.
+#
+#   PRETRAIN_MEMBERS           {member seed (text): role}, train members first.
+#   pretrain_sessions(member)  the member's planned sessions (fruitpipe.synth PlannedSession).
+#   pretrain_points(role, every=1)   point tables of the members of a role (every n-th session).
+#   pretrain_pairs(side, what, role="train")  points or ground-truth fruit of one side of every
+#                                    consecutive pair of the role's members (side 0 = previous).
+#   pretrain_settings(section)       the --settings of a pretraining step: the config's sections
+#                                    with the pretrain section's epochs / steps.
+
+from fruitpipe.synth.family import member_params
+from fruitpipe.synth.params import planned_sessions, with_overrides
+
+PRETRAIN = config["pretrain"]
+PRETRAIN_MEMBERS = {str(m): "train" for m in PRETRAIN["train_members"]}
+PRETRAIN_MEMBERS.update({str(m): "tune" for m in PRETRAIN["tune_members"]})
+
+
+@functools.cache
+def pretrain_sessions(member):
+    params, _ = member_params(member, PRETRAIN_MEMBERS[member], PRETRAIN["preset"])
+    return planned_sessions(with_overrides(params, PRETRAIN["overrides"]))
+
+
+def pretrain_scan(wildcards):
+    """The scan of one member's session, inside the folder its synth job writes."""
+    planned = {s.name: s for s in pretrain_sessions(wildcards.member)}[wildcards.week]
+    return f"results/pretrain/seasons/{wildcards.member}/{planned.name}.{planned.format}"
+
+
+def pretrain_labels(wildcards):
+    """The ingest option for the session's ground truth (E57 has a sidecar, the others embed it)."""
+    scan = pretrain_scan(wildcards)
+    return f"--labels {shlex.quote(scan[:-4] + '.labels.parquet')}" if scan.endswith(".e57") else "--labels embedded"
+
+
+def pretrain_points(role, every=1):
+    return [f"results/pretrain/points/{m}/{s.name}.parquet"
+            for m, r in PRETRAIN_MEMBERS.items() if r == role for s in pretrain_sessions(m)[::every]]
+
+
+def pretrain_pairs(side, what, role="train"):
+    folder = "points" if what == "points" else "fruits"
+    return [f"results/pretrain/{folder}/{m}/{pair[side].name}.parquet"
+            for m, r in PRETRAIN_MEMBERS.items() if r == role
+            for pair in zip(pretrain_sessions(m)[:-1], pretrain_sessions(m)[1:])]
+
+
+def pretrain_settings(*keys):
+    """step_settings(*keys) with the pretrain section's training length applied."""
+    settings = json.loads(step_settings(*keys))
+    if "segment" in settings and "presets" in settings["segment"]:
+        for preset in settings["segment"]["presets"].values():
+            preset["train"]["epochs"] = PRETRAIN["segment_epochs"]
+    if "matcher" in settings:
+        settings["matcher"]["train"]["steps"] = PRETRAIN["matcher_steps"]
+    return json.dumps(settings, sort_keys=True)
