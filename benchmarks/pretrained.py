@@ -68,7 +68,7 @@ def scores(workdir: Path, scored: list[str]) -> dict[str, float]:
     """Fruit PQ (mean over ``scored``) and mF1 per method from the counts pooled over the pairs
     ending in ``scored``."""
     seg = pd.read_csv(workdir / "results" / "segmentation_metrics.csv")
-    fruit = seg[(seg.segmenter == "minkpanoptic") & (seg["class"] == "fruit") & seg.session.isin(scored)]
+    fruit = seg[(seg.method == "minkpanoptic") & (seg["class"] == "fruit") & seg.session.isin(scored)]
     reid = pd.read_csv(workdir / "results" / "reid_metrics.csv")
     reid = reid[(reid.protocol == "reference") & (reid.level == "GT") & reid.session.isin(scored)]
     counts = reid.groupby("method")[["CM", "MM", "FM", "TN", "FN"]].sum()

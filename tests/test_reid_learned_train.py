@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
@@ -250,6 +252,17 @@ def test_cli_train_describe_match(tmp_path):
         )
         == 0
     )
+    # Fine-tuning starts from the model: its weights are the step-0 model to beat on validation.
+    train_args = [
+        "reid", "train",
+        "--previous-points", paths["prev"][0], "--previous-fruits", paths["prev"][1],
+        "--current-points", paths["cur"][0], "--current-fruits", paths["cur"][1],
+    ]  # fmt: skip
+    tuned = str(tmp_path / "tuned.pt")
+    summary = tmp_path / "tuned.json"
+    assert main([*train_args, "--init", model, "--out", tuned, "--summary", str(summary), *small]) == 0
+    record = json.loads(summary.read_text())
+    assert record["best_val_mF1"] >= record["initial_val_mF1"]
     for name in ("prev", "cur"):
         assert (
             main(

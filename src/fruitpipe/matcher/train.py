@@ -208,10 +208,10 @@ def train_model(
     val_parts, val_made = _scorable(val_parts, cfg.seed, "validation split")
     calibration, _ = _scorable(list(pairs), cfg.seed + 1, "no-match calibration pairs")
     model = ReidModel(support, matcher, init.channels if init is not None else channels)
+    variance = motion_variance(train_parts, matcher.match_radius)
     if init is not None:
         model.load_state_dict(init.state_dict())
     else:
-        variance = motion_variance(train_parts, matcher.match_radius)
         if variance > 0:
             model.matcher.init_prior(variance)
         model.matcher.init_summary_prior(summary_changes(train_parts, matcher.match_radius))
