@@ -124,7 +124,7 @@ def _train(args: argparse.Namespace) -> int:
     ]
     save_model(args.out, model, info)
     log.info(
-        "best validation mF1 %.3f at step %d (untrained %.3f); model written to %s",
+        "best validation mF1 %.3f at step %d (at step 0: %.3f); model written to %s",
         info["best_val_mF1"],
         info["best_step"],
         info["initial_val_mF1"],
