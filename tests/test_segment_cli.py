@@ -63,7 +63,10 @@ def test_train_infer_baseline_evaluate_report(rows):
     ckpt = torch.load(model, weights_only=True)
     assert ckpt["config"]["model"]["channels"] == TINY["model"]["channels"]
     outs = {}
-    for name, extra in (("minkpanoptic", ["segment", "infer", "--model", str(model)]), ("classical", None)):
+    for name, extra in (
+        ("minkpanoptic", ["segment", "infer", "--model", str(model), "--settings", settings]),
+        ("classical", None),
+    ):
         if extra is None:
             cls = folder / "classical.json"
             assert (
