@@ -160,7 +160,7 @@ def test_training_reduces_the_loss_and_checkpoint_round_trips():
 def test_load_checkpoint_names_a_missing_or_foreign_file(tmp_path):
     foreign = tmp_path / "weights.pt"
     torch.save({"weights": torch.zeros(2)}, foreign)
-    with pytest.raises(FruitpipeError, match=r"weights\.pt.*not a segmenter checkpoint \(KeyError"):
+    with pytest.raises(FruitpipeError, match=r"weights\.pt.*not a segmenter checkpoint.*format None"):
         load_checkpoint(str(foreign))
     with pytest.raises(FruitpipeError, match="no such file"):
         load_checkpoint(str(tmp_path / "missing.pt"))

@@ -41,7 +41,8 @@ def test_a_family_member_in_the_config_is_what_the_synth_job_writes(tmp_path, mo
     sheet = tmp_path / "sessions.tsv"
     sheet.write_text(member_sheet(n_sessions))
     synth = {"preset": "tiny", "out_dir": "results/tiny", "family_member": MEMBER, "family_role": ROLE}
-    write_config(tmp_path, sheet, synth=synth)
+    auto = dict.fromkeys(["segmenter", "classical", "matcher", "nn"], "auto")  # the sheet has no labels
+    write_config(tmp_path, sheet, synth=synth, models=auto)
     output = run_snakemake(tmp_path, "--dry-run", "--printshellcmds", f"results/tiny/week{n_sessions}.las")
     commands = [
         line for line in output.stdout.splitlines() if line.startswith("Shell command: fruitpipe synth ")
