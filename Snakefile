@@ -33,7 +33,7 @@ elif shutil.which("fruitpipe") is None:
 configfile: Path(workflow.snakefile).parent / "config" / "config.yaml"
 
 
-validate(config, "workflow/schemas/config.schema.yaml")
+validate(config, "src/fruitpipe/schemas/config.schema.yaml")
 
 
 report: "workflow/report/workflow.rst"

@@ -1,15 +1,24 @@
-"""Re-identification on held-out seasons: does a matcher trained on one pair generalise?
+"""Held-out seasons: the shipped models zero-shot, fine-tuned on the first pair, or trained on it.
 
-    python benchmarks/reid_family.py [--seasons 6] [--preset demo] [--workdir results/reid_family]
-    python benchmarks/reid_family.py --preset tiny --seasons 2          # a quick run
+    python benchmarks/reid_family.py [--seasons 6] [--sessions 5] [--modes pretrained finetune train]
+                                     [--preset demo] [--workdir results/reid_family] [--cores 2]
+    python benchmarks/reid_family.py --preset tiny --seasons 2 --modes train   # a quick run
 
-For each of the first K ``test`` members of the family of seasons (docs/synth.md) the season
-is generated and the whole workflow runs in a folder of its own, with labels used only on
-the first pair (its train/val sessions: nearest-neighbour threshold, matcher training)
-and every later pair scored on ground-truth fruit. Prints per season and pooled over the
-seasons the mF1 (reference protocol) of nn, riccardi, priors and attention, and the HOTA and
-IDF1 of each matcher's tracks (results/metrics/tracking.csv). Pooled mF1 scores the summed
-counts of all seasons; an undefined score (no new fruit, say) prints as ``-``.
+Each of the first K ``test`` members of the family of seasons (seeds that pre-training and
+tuning never saw; docs/synth.md) is generated at the pretraining's size (config ``pretrain``:
+its preset, here with ``--sessions`` weeks; ``--preset tiny``: a 0.4 m row) and the workflow
+runs on it once per mode of config ``models`` (every stage alike):
+
+- ``pretrained``: no label used for training (the sheet has no train/val role);
+- ``finetune``: labels on the first pair only (its train/val sessions), from the shipped models;
+- ``train``: the same labels, every model trained from scratch on them.
+
+Every mode is scored on the pairs after the first (the ones no mode learnt from), reference
+protocol. Prints per season and pooled: fruit PQ of both segmenters; mF1 of nn, riccardi,
+priors and attention on ground-truth fruit and on each segmenter's fruit (mean over the IoU
+levels, and pooled per level); HOTA and IDF1 of each matcher's tracks (tracking.csv, tracks
+on ``growth.instances``). Pooled mF1 scores the summed counts; undefined prints as ``-``.
+Everything printed is also written to ``WORKDIR/summary.csv``.
 """
 
 from __future__ import annotations
@@ -28,125 +37,154 @@ from fruitpipe.metrics.reid import COUNT_COLUMNS, reported_scores
 from fruitpipe.synth import role_seeds
 
 ROOT = Path(__file__).resolve().parents[1]
+BIN_DIR = Path(sys.executable).parent
 METHODS = ["nn", "riccardi", "priors", "attention"]
-TARGETS = ["results/reid_metrics.csv", "results/metrics/tracking.csv"]
+INSTANCES = ["ground_truth", "minkpanoptic", "classical"]
+SEGMENTERS = ["minkpanoptic", "classical"]
+TARGETS = ["results/segmentation_metrics.csv", "results/reid_metrics.csv", "results/metrics/tracking.csv"]
 
 
-def season_config(seed: int, preset: str, run_seed: int, centre: str) -> dict:
-    """The workflow config of one held-out member: ground-truth fruit, every model trained here."""
-    return {
-        "matcher": {"network": {"summary_centre": centre}},
+def write_season(seed: int, preset: str, sessions: int, folder: Path) -> pd.DataFrame:
+    """Generate member ``seed`` at the pretraining's size (or tiny) and return its sheet."""
+    pretrain = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())["pretrain"]
+    overrides = {"n_sessions": sessions}
+    if preset == "demo":
+        preset, overrides = pretrain["preset"], {**pretrain["overrides"], **overrides}
+    folder.mkdir(parents=True, exist_ok=True)
+    subprocess.run(
+        [str(BIN_DIR / "fruitpipe"), "synth", "--family-member", str(seed), "--family-role", "test",
+         "--preset", preset, *(f"--set={k}={v}" for k, v in overrides.items()),
+         "--out-dir", str(folder), "--sheet", str(folder / "sessions.tsv")],
+        check=True,
+    )  # fmt: skip
+    sheet = pd.read_csv(folder / "sessions.tsv", sep="\t", dtype=str, keep_default_na=False)
+    sheet["scan"] = [str(Path(p).resolve()) for p in sheet.scan]
+    sheet["labels"] = [p if p in ("", "embedded") else str(Path(p).resolve()) for p in sheet.labels]
+    return sheet
+
+
+def run_mode(sheet: pd.DataFrame, mode: str, workdir: Path, cores: int) -> None:
+    """The workflow on the season with config ``models`` = ``mode`` for every stage (the default
+    segment preset, the shipped network's)."""
+    workdir.mkdir(parents=True, exist_ok=True)
+    roles = ["test"] * len(sheet) if mode == "pretrained" else ["train", "val"] + ["test"] * (len(sheet) - 2)
+    sheet.assign(role=roles).to_csv(workdir / "sessions.tsv", sep="\t", index=False)
+    config = {
         "sessions": "sessions.tsv",
-        "seed": run_seed,
-        "synth": {"preset": preset, "out_dir": "season", "family_member": seed, "family_role": "test"},
-        "reid_eval": {"methods": METHODS, "instances": ["ground_truth"]},
-        "growth": {"instances": "ground_truth"},
-        "models": {"segmenter": "train", "classical": "train", "matcher": "train", "nn": "train"},
+        "models": dict.fromkeys(["segmenter", "classical", "matcher", "nn"], mode),
+        "reid_eval": {"methods": METHODS, "instances": INSTANCES},
+    }
+    (workdir / "config.yaml").write_text(yaml.safe_dump(config, sort_keys=False))
+    env = dict(os.environ, PATH=f"{BIN_DIR}{os.pathsep}{os.environ.get('PATH', '')}")
+    subprocess.run(
+        [str(BIN_DIR / "snakemake"), "--snakefile", str(ROOT / "Snakefile"), "--directory", str(workdir),
+         "--configfile", str(workdir / "config.yaml"), "--cores", str(cores), *TARGETS, "--quiet", "rules"],
+        check=True,
+        env=env,
+    )  # fmt: skip
+
+
+def season_rows(workdir: Path, scored: list[str], **tags: object) -> dict[str, pd.DataFrame]:
+    """The scored sessions' segmentation, re-identification and track rows, tagged."""
+    seg = pd.read_csv(workdir / TARGETS[0], dtype={"session": str})
+    seg = seg[(seg["class"] == "fruit") & seg.session.isin(scored)]
+    reid = pd.read_csv(workdir / TARGETS[1], dtype={"level": str, "session": str})
+    reid = reid[(reid.protocol == "reference") & reid.session.isin(scored)]
+    tracks = pd.read_csv(workdir / TARGETS[2])
+    tracks.columns = [c.lower() for c in tracks.columns]
+    return {
+        "seg": seg.assign(**tags),
+        "reid": reid.assign(**tags),
+        "tracks": tracks[["method", "hota", "idf1"]].assign(**tags),
     }
 
 
-def run_season(seed: int, preset: str, workdir: Path, cores: int, run_seed: int, centre: str) -> Path:
-    """Generate member ``seed`` and run the workflow's re-id and tracking targets in ``workdir``."""
-    workdir.mkdir(parents=True, exist_ok=True)
-    bin_dir = Path(sys.executable).parent
-    subprocess.run(
-        [
-            str(bin_dir / "fruitpipe"),
-            "synth",
-            "--family-member",
-            str(seed),
-            "--family-role",
-            "test",
-            "--preset",
-            preset,
-            "--out-dir",
-            "season",
-            "--sheet",
-            "sessions.tsv",
-        ],
-        cwd=workdir,
-        check=True,
-    )
-    (workdir / "config.yaml").write_text(
-        yaml.safe_dump(season_config(seed, preset, run_seed, centre), sort_keys=False)
-    )
-    snakemake = [
-        str(bin_dir / "snakemake"),
-        "--snakefile",
-        str(ROOT / "Snakefile"),
-        "--directory",
-        str(workdir),
-    ]
-    config = f"--configfile={workdir / 'config.yaml'}"
-    env = dict(os.environ, PATH=f"{bin_dir}{os.pathsep}{os.environ.get('PATH', '')}")
-    subprocess.run([*snakemake, "--cores", str(cores), config, *TARGETS], check=True, env=env)
-    return workdir
-
-
-def reid_rows(workdir: Path, season: str) -> pd.DataFrame:
-    """Per-pair reference-protocol rows on ground-truth fruit, tagged with the season."""
-    table = pd.read_csv(workdir / TARGETS[0], dtype={"level": str, "session": str})
-    keep = (table["level"] == "GT") & (table["protocol"] == "reference") & (table["session"] != "all")
-    return table[keep].assign(season=season)
-
-
-def tracking_rows(workdir: Path, season: str) -> pd.DataFrame:
-    """HOTA and IDF1 per matcher."""
-    table = pd.read_csv(workdir / TARGETS[1])
-    table.columns = [c.lower() for c in table.columns]
-    return table[["method", "hota", "idf1"]].assign(season=season)
-
-
 def pooled_mf1(rows: pd.DataFrame) -> float:
-    """mF1 (%) of the summed counts, NaN when undefined."""
+    """mF1 (%) of the summed counts, NaN when undefined (no pair, or no new fruit)."""
+    if rows.empty:
+        return math.nan
     return reported_scores({c: float(rows[c].sum()) for c in COUNT_COLUMNS})["mF1"]
 
 
-def _cell(value: float) -> str:
-    return "-" if value is None or math.isnan(value) else f"{value:6.1f}"
+def level_mean_mf1(rows: pd.DataFrame) -> float:
+    """Ground truth: the pooled mF1; a segmenter: the mean over its IoU levels of the pooled mF1."""
+    values = [pooled_mf1(part) for level, part in rows.groupby("level") if level != "avg"]
+    return math.fsum(values) / len(values) if values and not any(map(math.isnan, values)) else math.nan
 
 
-def print_tables(reid: pd.DataFrame, tracks: pd.DataFrame) -> None:
-    seasons = list(dict.fromkeys(reid["season"]))
-    print("mF1 (%), ground-truth fruit, reference protocol, pairs after the labelled one pooled per season")
-    print(f"{'season':>10} " + " ".join(f"{m:>10}" for m in METHODS))
-    for season in [*seasons, "pooled"]:
-        part = reid if season == "pooled" else reid[reid["season"] == season]
-        values = [pooled_mf1(part[part["method"] == m]) for m in METHODS]
-        print(f"{season:>10} " + " ".join(f"{_cell(v):>10}" for v in values))
-    print("\nHOTA / IDF1 (%) of each matcher's tracks (ground-truth fruit)")
-    print(f"{'season':>10} " + " ".join(f"{m:>14}" for m in METHODS))
-    for season in [*seasons, "mean"]:
-        part = tracks if season == "mean" else tracks[tracks["season"] == season]
-        cells = []
-        for m in METHODS:
-            one = part[part["method"] == m]
-            hota, idf1 = (float(one[c].mean()) if len(one) else math.nan for c in ("hota", "idf1"))
-            cells.append(f"{_cell(hota).strip()}/{_cell(idf1).strip()}")
-        print(f"{season:>10} " + " ".join(f"{c:>14}" for c in cells))
+def summary(seg: pd.DataFrame, reid: pd.DataFrame, tracks: pd.DataFrame) -> pd.DataFrame:
+    """One row per (mode, season or pooled): PQ per segmenter, mF1 per (instances, method), tracks."""
+    rows = []
+    for (mode, season), part in [
+        *reid.groupby(["mode", "season"], sort=False),
+        *(((mode, "pooled"), group) for mode, group in reid.groupby("mode", sort=False)),
+    ]:
+        pick = (seg["mode"] == mode) & ((seg["season"] == season) | (season == "pooled"))
+        row = {"mode": mode, "season": season}
+        for name in SEGMENTERS:
+            fruit = seg[pick & (seg.method == name)]
+            row[f"PQ {name}"] = float(fruit.PQ.mean()) if len(fruit) else math.nan
+        for instances in INSTANCES:
+            for method in METHODS:
+                one = part[(part.instances == instances) & (part.method == method)]
+                row[f"{instances} {method}"] = level_mean_mf1(one)
+        pick = (tracks["mode"] == mode) & ((tracks["season"] == season) | (season == "pooled"))
+        for method in METHODS:
+            one = tracks[pick & (tracks.method == method)]
+            row[f"HOTA {method}"] = float(one.hota.mean()) if len(one) else math.nan
+            row[f"IDF1 {method}"] = float(one.idf1.mean()) if len(one) else math.nan
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def per_level(reid: pd.DataFrame) -> pd.DataFrame:
+    """Pooled mF1 per (mode, instances, level) and method."""
+    rows = []
+    for (mode, instances, level), part in reid.groupby(["mode", "instances", "level"], sort=False):
+        rows.append({"mode": mode, "instances": instances, "level": level,
+                     **{m: pooled_mf1(part[part.method == m]) for m in METHODS}})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def print_table(title: str, table: pd.DataFrame) -> None:
+    print(f"\n{title}")
+    print(table.to_string(index=False, na_rep="-", float_format=lambda v: f"{v:.1f}"))
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seasons", type=int, default=6, help="held-out test members (default 6)")
+    parser.add_argument("--sessions", type=int, default=5, help="weeks per season (at least 3)")
+    parser.add_argument("--modes", nargs="+", choices=("pretrained", "finetune", "train"),
+                        default=["pretrained", "finetune", "train"])  # fmt: skip
     parser.add_argument("--preset", choices=("demo", "tiny"), default="demo")
-    parser.add_argument("--workdir", type=Path, default=Path("results/reid_family"))
+    parser.add_argument("--workdir", type=Path, default=ROOT / "results" / "reid_family")
     parser.add_argument("--cores", type=int, default=2)
-    parser.add_argument("--seed", type=int, default=0, help="the workflow's top-level seed (training)")
-    parser.add_argument(
-        "--summary-centre",
-        choices=("pair", "training"),
-        default="pair",
-        help="config matcher.network.summary_centre (training: the labelled pair's mu, to compare)",
-    )
     args = parser.parse_args()
-    reid, tracks = [], []
+    if args.sessions < 3:
+        parser.error("--sessions: at least 3 (a labelled pair and one scored pair)")
+    parts: dict[str, list[pd.DataFrame]] = {"seg": [], "reid": [], "tracks": []}
     for seed in role_seeds("test", args.seasons):
-        folder = args.workdir / f"{args.preset}-{seed}-{args.summary_centre}"
-        workdir = run_season(seed, args.preset, folder, args.cores, args.seed, args.summary_centre)
-        reid.append(reid_rows(workdir, str(seed)))
-        tracks.append(tracking_rows(workdir, str(seed)))
-    print_tables(pd.concat(reid, ignore_index=True), pd.concat(tracks, ignore_index=True))
+        folder = args.workdir / f"{args.preset}-{seed}"
+        sheet = write_season(seed, args.preset, args.sessions, folder / "season")
+        scored = list(sheet.session[2:])  # what every mode scores: the sessions after the first pair
+        for mode in args.modes:
+            run_mode(sheet, mode, folder / mode, args.cores)
+            for key, rows in season_rows(folder / mode, scored, mode=mode, season=str(seed)).items():
+                parts[key].append(rows)
+    seg, reid, tracks = (pd.concat(parts[k], ignore_index=True) for k in ("seg", "reid", "tracks"))
+    table = summary(seg, reid, tracks)
+    table.to_csv(args.workdir / "summary.csv", index=False)
+    per_level(reid).to_csv(args.workdir / "levels.csv", index=False)
+    print_table("fruit PQ (%), scored sessions", table[["mode", "season", *(f"PQ {s}" for s in SEGMENTERS)]])
+    for instances in INSTANCES:
+        what = "ground-truth fruit" if instances == "ground_truth" else f"{instances} fruit, mean over levels"
+        columns = [f"{instances} {m}" for m in METHODS]
+        print_table(f"mF1 (%), {what}", table[["mode", "season", *columns]].rename(
+            columns=dict(zip(columns, METHODS))))  # fmt: skip
+    print_table("mF1 (%) pooled over the seasons, per IoU level", per_level(reid))
+    columns = [f"{score} {m}" for m in METHODS for score in ("HOTA", "IDF1")]
+    print_table("HOTA / IDF1 (%) of each matcher's tracks", table[["mode", "season", *columns]])
 
 
 if __name__ == "__main__":

@@ -185,6 +185,9 @@ models:
   classical: auto         # the classical segmenter's rules (labelled val, else train, sessions)
   matcher: auto           # the learned matcher (labelled train/val pairs)
   nn: auto                # the nearest-neighbour threshold (labelled train/val pairs)
+  finetune:               # training length of a stage that fine-tunes (from scratch: the presets')
+    segment_epochs: 4     # the segmenter's epochs (the segment preset's other knobs apply)
+    matcher_steps: 60     # the matcher's steps (the matcher section's other knobs apply)
 
 # `snakemake --cores 2 pretrain` (docs/models.md): the shipped models under models/, trained
 # on members of the family of generated seasons (docs/synth.md), each with a model card.

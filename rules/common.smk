@@ -48,7 +48,7 @@ from snakemake.exceptions import WorkflowError
 from snakemake.utils import validate
 
 REPO_DIR = Path(workflow.snakefile).resolve().parent.parent  # this file is rules/common.smk
-SCHEMA_DIR = REPO_DIR / "workflow" / "schemas"
+SCHEMA_DIR = REPO_DIR / "src" / "fruitpipe" / "schemas"
 PACKAGE_DIR = REPO_DIR / "src" / "fruitpipe"
 SHEET_COLUMNS = ["session", "date", "scan", "labels", "role", "transform", "units"]
 PATH_COLUMNS = {"scan": "scan file", "labels": "labels file", "transform": "transform file"}

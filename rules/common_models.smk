@@ -8,6 +8,8 @@
 #   shipped_model(stage)       the shipped file (models/ in the repository).
 #   init_inputs(stage)         input function: [shipped file] when the stage fine-tunes, else [] (for input:).
 #   init_args(stage)           "--init FILE" when the stage fine-tunes, else "" (for params:).
+#   training_settings(stage, *keys)  step_settings(*keys), with models.finetune's training
+#                              length when the stage fine-tunes.
 #
 # The shipped files are written by `snakemake pretrain` (rules/pretrain.smk) as a side effect
 # of its install job (no job declares them as outputs), so a fresh clone never plans to retrain them.
@@ -87,3 +89,17 @@ def init_inputs(stage):
 
 def init_args(stage):
     return f"--init {shlex.quote(shipped_model(stage))}" if MODEL_CHOICE[stage] == "finetune" else ""
+
+
+def training_settings(stage, *keys):
+    """step_settings(*keys); a fine-tuning stage trains for models.finetune's length instead."""
+    settings = json.loads(step_settings(*keys))
+    if MODEL_CHOICE[stage] != "finetune":
+        return json.dumps(settings, sort_keys=True)
+    budget = config["models"]["finetune"]
+    if stage == "segmenter":
+        for preset in settings["segment"]["presets"].values():
+            preset["train"]["epochs"] = budget["segment_epochs"]
+    else:
+        settings["matcher"]["train"]["steps"] = budget["matcher_steps"]
+    return json.dumps(settings, sort_keys=True)

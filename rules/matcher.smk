@@ -24,7 +24,7 @@ rule train_matcher:
     benchmark:
         "results/benchmarks/train_matcher/train_matcher.tsv"
     params:
-        settings=step_settings("matcher"),
+        settings=training_settings("matcher", "matcher"),
         seed=config["seed"],
         init=init_args("matcher"),
     threads: 2

@@ -18,7 +18,7 @@ rule segment_train:
     benchmark:
         "results/benchmarks/segment_train/segmenter.tsv"
     params:
-        settings=step_settings("segment.preset", SEGMENT_PRESET, "segment.evaluate"),
+        settings=training_settings("segmenter", "segment.preset", SEGMENT_PRESET, "segment.evaluate"),
         seed=config["seed"],
         init=init_args("segmenter"),
     threads: 2

@@ -159,6 +159,8 @@ def tiny_season(tmp_path_factory: pytest.TempPathFactory) -> Path:
 # Snakemake's and the steps' own records (timings, dates, the Optuna study's trial times):
 # they differ between any two runs, so comparisons of two runs leave them out.
 RECORDS = ("results/logs/", "results/benchmarks/", "results/optuna/")
+# The folder's guide, tracked in git: in the checkout, not written by any run.
+RESULTS_GUIDE = Path("results", "README.md")
 
 
 def workflow_products(workdir: Path) -> dict[str, object]:
@@ -168,7 +170,7 @@ def workflow_products(workdir: Path) -> dict[str, object]:
     return {
         str(p.relative_to(workdir)): comparable(p)
         for p in files
-        if not str(p.relative_to(workdir)).startswith(RECORDS)
+        if not str(p.relative_to(workdir)).startswith(RECORDS) and p.relative_to(workdir) != RESULTS_GUIDE
     }
 
 

@@ -76,7 +76,7 @@ COMMANDS = documented_commands()
 def docs_workdir(tmp_path_factory: pytest.TempPathFactory, tiny_season: Path) -> Path:
     """A working directory laid out like the repository, with the demo's config and sheet."""
     workdir = tmp_path_factory.mktemp("docs")
-    for name in ("Snakefile", "rules", "workflow"):
+    for name in ("Snakefile", "rules", "workflow", "src"):
         (workdir / name).symlink_to(REPO / name)
     (workdir / "config").mkdir()
     (workdir / "config" / "config.yaml").symlink_to(REPO / "config" / "config.yaml")

@@ -141,3 +141,25 @@ def _leaves(mapping: dict) -> list[str]:
     """The innermost key of a one-path mapping (the mistyped one)."""
     key, value = next(iter(mapping.items()))
     return _leaves(value) if isinstance(value, dict) and value else [key]
+
+
+def test_an_installed_package_carries_the_schema(tmp_path):
+    # Steps fill their defaults from the schema, so a wheel (not only a checkout) must ship it.
+    import shutil
+    import subprocess
+    import sys
+    import zipfile
+
+    repo, project = CONFIG.parents[1], tmp_path / "project"  # built in a copy: the checkout stays clean
+    shutil.copytree(repo / "src", project / "src", ignore=shutil.ignore_patterns("*.egg-info", "__pycache__"))
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(repo / name, project / name)
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q"]
+        + ["--wheel-dir", tmp_path, project],
+        check=True,
+        capture_output=True,
+    )
+    (wheel,) = tmp_path.glob("fruitpipe-*.whl")
+    names = zipfile.ZipFile(wheel).namelist()
+    assert {"fruitpipe/schemas/config.schema.yaml", "fruitpipe/schemas/sessions.schema.yaml"} <= set(names)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 from pathlib import Path
 
 import pandas as pd
@@ -82,6 +83,13 @@ def test_an_unlabelled_sheet_runs_end_to_end_on_the_shipped_models(unlabelled):
     assert not (results / "reid_metrics.csv").exists() and not (results / "segmentation_metrics.csv").exists()
 
 
+def planned_settings(dry_run: str, step: str) -> dict:
+    """The ``--settings`` of the first ``fruitpipe STEP`` command a dry run printed."""
+    command = next(line for line in dry_run.splitlines() if f"fruitpipe {step} " in line)
+    words = shlex.split(command)
+    return json.loads(words[words.index("--settings") + 1])
+
+
 def test_a_partly_labelled_sheet_fine_tunes_on_its_pair_and_scores_its_labelled_weeks(tiny_season, tmp_path):
     full = read_sheet(tiny_season / "sessions.tsv")
     labelled = tuple(full.session[:3])  # train, val and the first test week
@@ -96,9 +104,22 @@ def test_a_partly_labelled_sheet_fine_tunes_on_its_pair_and_scores_its_labelled_
         "reid train": "matcher.pt",
         "reid tune-nn": "nn_threshold.json",
     }
+    commands = {}
     for rule, shipped in fine_tuned.items():
-        command = next(line for line in proc.stdout.splitlines() if f"fruitpipe {rule} " in line)
-        assert f"--init {SHIPPED / shipped}" in command, command
+        commands[rule] = next(line for line in proc.stdout.splitlines() if f"fruitpipe {rule} " in line)
+        assert f"--init {SHIPPED / shipped}" in commands[rule], commands[rule]
+    # Fine-tuning trains for models.finetune's length, not the from-scratch one.
+    budget = {"segment_epochs": 3, "matcher_steps": 7}
+    write_config(
+        tmp_path, tmp_path / "sheet.tsv", **{**AUTO, "models": {**AUTO["models"], "finetune": budget}}
+    )
+    proc = run_snakemake(tmp_path, "--dry-run", "--printshellcmds")
+    for rule in ("segment train", "reid train"):
+        settings = planned_settings(proc.stdout, rule)
+        if rule == "segment train":
+            assert {p["train"]["epochs"] for p in settings["segment"]["presets"].values()} == {3}
+        else:
+            assert settings["matcher"]["train"]["steps"] == 7
 
 
 def test_a_model_that_does_not_fit_the_config_is_refused_naming_both(tiny_season, tmp_path):

@@ -4,7 +4,7 @@ Every step that has knobs takes ``--settings``: a mapping laid out like config/c
 (``{"baselines": {"riccardi": {"gate": 0.2}}}``), given as JSON text or as a JSON/YAML file
 (config/config.yaml itself will do). The workflow passes the sections a rule's step reads,
 already resolved; by hand a partial mapping is enough. Either way the step validates it
-against workflow/schemas/config.schema.yaml and fills every missing key with the schema's
+against src/fruitpipe/schemas/config.schema.yaml and fills every missing key with the schema's
 default, so the schema is the one source of the defaults, for the workflow and by hand.
 """
 
@@ -22,7 +22,8 @@ from typing import Any
 
 from fruitpipe.errors import FruitpipeError
 
-SCHEMA_PATH = Path(__file__).resolve().parents[2] / "workflow" / "schemas" / "config.schema.yaml"
+# Package data, so an installed fruitpipe (not only a source checkout) fills and checks its settings.
+SCHEMA_PATH = Path(__file__).resolve().parent / "schemas" / "config.schema.yaml"
 
 
 @functools.cache

@@ -608,6 +608,25 @@ properties:
         type: string
         minLength: 1
         default: auto
+      finetune:
+        description: >
+          The training length of a stage that fine-tunes (its other training knobs apply): a
+          shipped model needs a fraction of the from-scratch budget, and a row's adaptation
+          should take minutes.
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          segment_epochs:
+            description: Epochs of the segmenter's fine-tuning (the from-scratch length is the preset's).
+            type: integer
+            minimum: 1
+            default: 4
+          matcher_steps:
+            description: Steps of the matcher's fine-tuning (the from-scratch length is matcher.train.steps).
+            type: integer
+            minimum: 1
+            default: 60
 
   pretrain:
     description: >
