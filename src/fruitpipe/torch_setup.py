@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 
 def configure_torch(threads: int) -> None:
     """Use ``threads`` CPU threads and only deterministic kernels.
@@ -12,8 +14,14 @@ def configure_torch(threads: int) -> None:
     indices (voxel features read back per point, a CPU ``index_add_``). At one thread, or
     with deterministic kernels, runs were identical. The cost is within run-to-run noise
     (a CPU-preset segmenter step: median 1.88-1.89 s default, 1.85-2.03 s deterministic).
+
+    The kernels' switch is set directly: ``torch.use_deterministic_algorithms`` also imports
+    the compiler (``torch._inductor``, then ``torch._dynamo``) to set its flag, 2-5 s of every
+    step's start, and no step compiles. The compiler still reads its flag from the
+    environment, should it ever be imported.
     """
     import torch
 
+    os.environ.setdefault("TORCHINDUCTOR_DETERMINISTIC", "1")
     torch.set_num_threads(threads)
-    torch.use_deterministic_algorithms(True)
+    torch._C._set_deterministic_algorithms(True, warn_only=False)
