@@ -6,7 +6,8 @@ Every job of the workflow starts a ``fruitpipe`` process, which builds the parse
 stage and action before it runs one, and every ``snakemake`` call parses the workflow and
 builds the DAG before it starts a job. Prints the median wall time of ``python -c pass`` (the
 floor any Python process pays), of ``fruitpipe --help`` and of each action's ``--help``, and
-of ``snakemake -n --quiet`` on the demo config in an empty working directory; next to each
+of ``snakemake -n --quiet`` on the demo config in an empty working directory, and what a step
+that runs a network pays for torch and its deterministic kernels; next to each
 command, the heavy libraries it loads at start (``-X importtime``; none is expected: actions
 import them in ``run()``, so ``--help`` and a job's start pay only the standard library).
 """
@@ -27,6 +28,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 BIN_DIR = Path(sys.executable).parent  # the environment's fruitpipe and snakemake
 HEAVY = ("numpy", "pandas", "torch", "scipy", "pyarrow", "sklearn", "optuna", "matplotlib", "open3d")
+# What a network step pays before its work: ours, and torch's own switch as the peer (it
+# imports torch's compiler to set the compiler's flag too).
+NETWORK_SETUP = {
+    "configure_torch(1) (fruitpipe.torch_setup)": "from fruitpipe.torch_setup import configure_torch\n"
+    "configure_torch(1)",
+    "torch.use_deterministic_algorithms(True)": "import torch\ntorch.set_num_threads(1)\n"
+    "torch.use_deterministic_algorithms(True)",
+}
 
 
 def actions() -> list[list[str]]:
@@ -84,6 +93,12 @@ def main() -> None:
         heavy = ", ".join(heavy_imports(command)) or "none"
         name = " ".join(["fruitpipe", *words, "--help"])
         print(f"{name:<42} {seconds:9.3f} {seconds - floor:8.3f}  {heavy}")
+    torch_floor = median_seconds([sys.executable, "-c", "import torch"], args.repeats)
+    print(f"{'python -c import torch':<42} {torch_floor:9.3f} {torch_floor - floor:8.3f}")
+    for name, program in NETWORK_SETUP.items():
+        seconds = median_seconds([sys.executable, "-c", program], args.repeats)
+        extra = seconds - torch_floor
+        print(f"{name:<42} {seconds:9.3f} {seconds - floor:8.3f}  ({extra:+.3f} s over import torch)")
     if args.skip_snakemake:
         return
     with tempfile.TemporaryDirectory() as workdir:

@@ -15,6 +15,7 @@ from fruitpipe.io.fruits import fruits_from_points, write_fruits
 from fruitpipe.io.matches import read_matches
 from fruitpipe.io.parquet import metadata_of
 from fruitpipe.io.points import PointTable, write_points
+from fruitpipe.matcher import train as matcher_train
 from fruitpipe.matcher.data import (
     MotionModel,
     Pair,
@@ -189,6 +190,26 @@ def test_short_training_improves_validation_mf1(pair):
     assert sum(info["val_counts"].values()) == info["val_fruit"]
     assert float(model.matcher.no_match_bias) == info["no_match_bias"]
     assert info["calibrated_val_mF1"] == pytest.approx(validation_mf1(model, [split_along_row(pair, 0.2)[1]]))
+
+
+def test_on_a_tie_fine_tuning_keeps_the_shipped_weights_and_bias(pair, monkeypatch):
+    # Every checkpoint scores the same: from scratch the later weights win the tie; fine-tuning
+    # keeps its start (it learned from many pairs, the row's validation strip is small).
+    cfg = MatcherTraining(steps=20, eval_every=10, window_fruit=24, seed=0)
+    start, _ = train_model([pair], SUPPORT, MATCHER, cfg)
+    monkeypatch.setattr(matcher_train, "validation_mf1", lambda model, parts, scores="fused": 0.5)
+    _, scratch = train_model([pair], SUPPORT, MATCHER, cfg)
+    assert scratch["best_step"] == 20
+    _, tuned = train_model([pair], SUPPORT, MATCHER, cfg, init=start)
+    assert tuned["best_step"] == 0
+    monkeypatch.undo()
+    # Equally good biases: the one closest to the preferred (the shipped) one wins, else to 0.
+    _, val = split_along_row(pair, 0.3)
+    grid = np.array([-40.0, -30.0])  # both match every query that has a candidate in reach
+    _, sweep = calibrate_no_match(start, [val], grid)
+    assert sweep[0]["mF1"] == sweep[1]["mF1"]
+    assert calibrate_no_match(start, [val], grid)[0] == -30.0
+    assert calibrate_no_match(start, [val], grid, prefer=-36.0)[0] == -40.0
 
 
 def test_no_match_bias_sweep_agrees_with_full_matching_and_keeps_the_best(pair):

@@ -40,7 +40,7 @@ from fruitpipe.matcher.encoder import DEFAULT_CHANNELS, encode_supports
 from fruitpipe.matcher.infer import chosen_ids, encode, match
 from fruitpipe.matcher.losses import matching_loss
 from fruitpipe.matcher.model import ReidModel
-from fruitpipe.matcher.network import match_probabilities
+from fruitpipe.matcher.network import SCORES, match_probabilities
 from fruitpipe.matcher.settings import MatcherTraining, NetworkConfig, SupportConfig
 from fruitpipe.matcher.summary import FEATURES, SUMMARY_COLUMNS, summary_features
 from fruitpipe.metrics.reid import reid_counts, reid_scores
@@ -82,13 +82,18 @@ def validation_mf1(model: ReidModel, pairs: Sequence[Pair], scores: str = "fused
 
 
 def calibrate_no_match(
-    model: ReidModel, pairs: Sequence[Pair], grid: np.ndarray = BIAS_GRID, scores: str = "fused"
+    model: ReidModel,
+    pairs: Sequence[Pair],
+    grid: np.ndarray = BIAS_GRID,
+    scores: str = "fused",
+    prefer: float = 0.0,
 ) -> tuple[float, list[dict]]:
     """Set the no-match bias of read-out ``scores`` to the grid value with the best mF1 on ``pairs``.
 
     Logits are computed once (the bias only shifts column 0), so the sweep is cheap. Among
-    equally good biases the one closest to 0 wins: the smallest change to what training
-    learned. Returns the chosen bias and the sweep (bias, mF1) for the summary.
+    equally good biases the one closest to ``prefer`` wins: 0, the smallest change to what
+    training learned, or a fine-tuned model's shipped bias, calibrated on many more pairs than
+    the row's one. Returns the chosen bias and the sweep (bias, mF1) for the summary.
     """
     model.matcher.bias(scores).zero_()
     cases = []
@@ -114,7 +119,7 @@ def calibrate_no_match(
                 total[key] += value
         sweep.append({"bias": float(bias), "mF1": reid_scores(total)["mF1"]})
     best = max(s["mF1"] for s in sweep)
-    chosen = min((s["bias"] for s in sweep if s["mF1"] == best), key=abs)
+    chosen = min((s["bias"] for s in sweep if s["mF1"] == best), key=lambda bias: abs(bias - prefer))
     model.matcher.bias(scores).fill_(chosen)
     return chosen, sweep
 
@@ -259,13 +264,16 @@ def train_model(
                 terms.col,
                 score,
             )
-            if score >= best:  # a tie goes to the later, longer-trained weights
+            # A tie goes to the later, longer-trained weights, but when fine-tuning to the
+            # shipped ones: they learned from many pairs, the row's validation strip is small.
+            if score > best or (score == best and init is None):
                 best, best_step, best_state = score, step, copy.deepcopy(model.state_dict())
     model.load_state_dict(best_state)
     model.eval()
-    bias, sweep = calibrate_no_match(model, calibration)
+    shipped = {scores: float(init.matcher.bias(scores)) if init is not None else 0.0 for scores in SCORES}
+    bias, sweep = calibrate_no_match(model, calibration, prefer=shipped["fused"])
     read_out_biases = {
-        scores: calibrate_no_match(model, calibration, scores=scores)[0]
+        scores: calibrate_no_match(model, calibration, scores=scores, prefer=shipped[scores])[0]
         for scores in ("priors", "network")
         if scores != "priors" or matcher.spatial_prior or matcher.summary_prior
     }

@@ -89,6 +89,20 @@ def _score(
     return ev
 
 
+def _val_pq(
+    rows: list[_ValRow], outputs: list[list[TileOutput]], cfg: SegmentConfig, min_points: int, over_grid: bool
+) -> float:
+    """Val fruit PQ of one checkpoint: at the preset's bandwidth, or at the grid's best.
+
+    Fine-tuning compares the shipped weights with its own epochs. The shipped weights come
+    with a bandwidth of their own (chosen where they were trained), so each checkpoint is
+    scored at the bandwidth the grid would choose for it; at the preset's single bandwidth
+    the shipped weights lost to epochs that then did worse on the row's other weeks.
+    """
+    bandwidths = cfg.infer.bandwidth_grid if over_grid else [cfg.infer.bandwidth]
+    return max(_score(rows, outputs, bw, cfg, min_points).scores()["fruit"].pq for bw in bandwidths)
+
+
 def train_segmenter(
     train: list[PointTable],
     val: list[PointTable],
@@ -100,7 +114,7 @@ def train_segmenter(
 
     ``init`` (a state dict, e.g. the shipped model's) fine-tunes: training starts from it, and
     it is scored on val before the first epoch (epoch 0), so fine-tuning keeps it unless an
-    epoch does better."""
+    epoch does better (every checkpoint at its best bandwidth of the grid)."""
     start = time.perf_counter()
     tc = cfg.train
     torch.manual_seed(tc.seed)
@@ -117,7 +131,7 @@ def train_segmenter(
     if init is not None and val_rows:
         net.eval()
         outputs = [predict_tiles(net, r.xyz, r.rgb, r.tiles) for r in val_rows]
-        best_pq = _score(val_rows, outputs, cfg.infer.bandwidth, cfg, min_points).scores()["fruit"].pq
+        best_pq = _val_pq(val_rows, outputs, cfg, min_points, over_grid=True)
         best_epoch = 0
         history.append({"epoch": 0, "val_fruit_PQ": 100 * best_pq})
         log.info("epoch 0 (the initial weights): val_fruit_PQ %.4g", 100 * best_pq)
@@ -142,7 +156,7 @@ def train_segmenter(
         record = {"epoch": epoch + 1, **{k: float(np.mean([step[k] for step in losses])) for k in losses[0]}}
         if val_rows and ((epoch + 1) % tc.val_every == 0 or epoch + 1 == tc.epochs):
             outputs = [predict_tiles(net, r.xyz, r.rgb, r.tiles) for r in val_rows]
-            pq = _score(val_rows, outputs, cfg.infer.bandwidth, cfg, min_points).scores()["fruit"].pq
+            pq = _val_pq(val_rows, outputs, cfg, min_points, over_grid=init is not None)
             record["val_fruit_PQ"] = 100 * pq
             if pq > best_pq:
                 best_state, best_pq, best_epoch = copy.deepcopy(net.state_dict()), pq, epoch + 1
