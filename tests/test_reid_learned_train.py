@@ -195,11 +195,11 @@ def test_short_training_improves_validation_mf1(pair):
 def test_on_a_tie_fine_tuning_keeps_the_shipped_weights_and_bias(pair, monkeypatch):
     # Every checkpoint scores the same: from scratch the later weights win the tie; fine-tuning
     # keeps its start (it learned from many pairs, the row's validation strip is small).
-    cfg = MatcherTraining(steps=20, eval_every=10, window_fruit=24, seed=0)
+    cfg = MatcherTraining(steps=4, eval_every=2, window_fruit=24, seed=0)
     start, _ = train_model([pair], SUPPORT, MATCHER, cfg)
     monkeypatch.setattr(matcher_train, "validation_mf1", lambda model, parts, scores="fused": 0.5)
     _, scratch = train_model([pair], SUPPORT, MATCHER, cfg)
-    assert scratch["best_step"] == 20
+    assert scratch["best_step"] == 4
     _, tuned = train_model([pair], SUPPORT, MATCHER, cfg, init=start)
     assert tuned["best_step"] == 0
     monkeypatch.undo()
