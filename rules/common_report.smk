@@ -29,12 +29,15 @@ def report_tables():
     return [name for name, target in REPORT_TABLE_TRIGGERS.items() if target in targets]
 
 
+REPORT_MATCH_METHODS = REPORT["match_methods"] or REID_METHODS
+
+
 def report_match_pictures():
     """One top-down picture per scored method, instances source and evaluated session."""
     if "results/reid_metrics.csv" not in reid_targets():
         return []
     return expand("results/report/matches/{method}/{instances}/{session}.png",
-                  method=REPORT["match_methods"] or REID_METHODS,
+                  method=REPORT_MATCH_METHODS,
                   instances=REPORT["match_instances"] or REID_INSTANCES, session=evaluated_sessions())
 
 
@@ -52,12 +55,14 @@ def report_targets():
 
 
 def report_match_inputs(wildcards):
-    """The pair's fruit and matches, the scan (context), and what ties predicted fruit to ground truth."""
+    """The pair's fruit, every pictured matcher's matches, the scan (context), and what ties
+    predicted fruit to ground truth."""
     previous = previous_session(wildcards.session)
     inputs = {
         "previous": f"results/fruits/ground_truth/{previous}.parquet",
         "current": f"results/fruits/{wildcards.instances}/{wildcards.session}.parquet",
-        "matches": f"results/matches/{wildcards.method}/{wildcards.instances}/{wildcards.session}.parquet",
+        "matches": [f"results/matches/{method}/{wildcards.instances}/{wildcards.session}.parquet"
+                    for method in REPORT_MATCH_METHODS],
         "points": f"results/points/{wildcards.session}.parquet",
     }
     if wildcards.instances != "ground_truth":
@@ -67,10 +72,12 @@ def report_match_inputs(wildcards):
     return inputs
 
 
-def report_match_args(wildcards, input):
-    """Options of ``fruitpipe report matches`` for the inputs above and its settings (the section
-    knobs, and for predicted instances how they are tied to ground truth)."""
+def report_match_args(wildcards, input, output):
+    """Options of ``fruitpipe report matches`` for the inputs above: one ``--picture`` per matcher,
+    and its settings (the section knobs, and for predicted instances how they are tied to ground truth)."""
     parts = ["--previous-session", previous_session(wildcards.session)]
+    for method, matches, picture in zip(REPORT_MATCH_METHODS, input.matches, output.pictures):
+        parts += ["--picture", method, matches, picture]
     for name in ("gt_fruits", "predicted_instances"):
         if name in input.keys():
             parts += [f"--{name.replace('_', '-')}", input[name]]

@@ -137,16 +137,18 @@ rule report_fruit_counts:
 
 
 rule report_matches:
-    """Top-down picture of a row section with one pair's match decisions, judged against ground truth."""
+    """Top-down pictures of a row section with one pair's match decisions, one per matcher (the fruit,
+    the scan and the tie to ground truth read once), judged against ground truth."""
     input:
         unpack(report_match_inputs),
         code=code_of("commands/report/matches.py"),
     output:
-        png=report("results/report/matches/{method}/{instances}/{session}.png",
-                   caption="../workflow/report/matches.rst", category="Matches between sessions",
-                   subcategory="{instances}", labels={"method": "{method}", "session": "{session}"}),
+        pictures=[report(f"results/report/matches/{method}/{{instances}}/{{session}}.png",
+                         caption="../workflow/report/matches.rst", category="Matches between sessions",
+                         subcategory="{instances}", labels={"method": method, "session": "{session}"})
+                  for method in REPORT_MATCH_METHODS],
     log:
-        "results/logs/report_matches/{method}/{instances}/{session}.log",
+        "results/logs/report_matches/{instances}/{session}.log",
     params:
         options=report_match_args,
     threads: 1
@@ -155,6 +157,5 @@ rule report_matches:
         runtime=5,
     shell:
         "fruitpipe report matches --previous-fruits {input.previous:q} --current-fruits {input.current:q}"
-        " --matches {input.matches:q} --points {input.points:q} --method {wildcards.method}"
-        " --instances {wildcards.instances} --session {wildcards.session} {params.options}"
-        " --out {output.png:q} 2> {log:q}"
+        " --points {input.points:q} --instances {wildcards.instances} --session {wildcards.session}"
+        " {params.options} 2> {log:q}"

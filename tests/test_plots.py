@@ -248,10 +248,10 @@ def test_match_picture_of_predicted_fruit_ties_them_by_sphere_iou(tmp_path):
         tmp_path / "previous.parquet",
         "--current-fruits",
         tmp_path / "predicted.parquet",
-        "--matches",
-        tmp_path / "matches.parquet",
-        "--method",
+        "--picture",
         "nn",
+        tmp_path / "matches.parquet",
+        out,
         "--instances",
         "classical",
         "--session",
@@ -262,8 +262,6 @@ def test_match_picture_of_predicted_fruit_ties_them_by_sphere_iou(tmp_path):
         tmp_path / "gt.parquet",
         "--settings",
         '{"reid_eval": {"iou_mode": "sphere"}, "report": {"match_level": 0.1, "section_length": 0}}',
-        "--out",
-        out,
     )
     assert code == 0
     assert_png(out)
@@ -289,10 +287,12 @@ def test_match_picture_of_predicted_fruit_ties_them_by_sphere_iou(tmp_path):
 
 
 def test_match_picture_refuses_matches_to_unknown_fruit(tmp_path, capsys):
+    # The second matcher's table is bad: neither picture is written.
     write_fruits(tmp_path / "previous.parquet", fruit_table([1, 2], [(0.1, 0.0), (0.2, 0.0)]), {})
     write_fruits(tmp_path / "current.parquet", fruit_table([1], [(0.1, 0.0)]), {})
+    write_matches(tmp_path / "good.parquet", matches_frame(np.array([1]), np.array([1.0])))
     write_matches(tmp_path / "matches.parquet", matches_frame(np.array([1]), np.array([5.0])))
-    out = tmp_path / "m.png"
+    first, out = tmp_path / "first.png", tmp_path / "m.png"
     assert (
         plot(
             "matches",
@@ -300,23 +300,25 @@ def test_match_picture_refuses_matches_to_unknown_fruit(tmp_path, capsys):
             tmp_path / "previous.parquet",
             "--current-fruits",
             tmp_path / "current.parquet",
-            "--matches",
-            tmp_path / "matches.parquet",
-            "--method",
+            "--picture",
+            "priors",
+            tmp_path / "good.parquet",
+            first,
+            "--picture",
             "nn",
+            tmp_path / "matches.parquet",
+            out,
             "--instances",
             "ground_truth",
             "--session",
             "b",
             "--previous-session",
             "a",
-            "--out",
-            out,
         )
         == 2
     )
     assert f"{tmp_path / 'matches.parquet'}: matches 1 fruit not in" in capsys.readouterr().err
-    assert not out.exists()
+    assert not out.exists() and not first.exists()
 
 
 def test_growth_sample_is_seeded_and_skips_single_observations():
@@ -374,10 +376,10 @@ def test_match_picture_ties_predicted_fruit_by_shared_points(tmp_path):
             tmp_path / "previous.parquet",
             "--current-fruits",
             tmp_path / "predicted.parquet",
-            "--matches",
-            tmp_path / "matches.parquet",
-            "--method",
+            "--picture",
             "nn",
+            tmp_path / "matches.parquet",
+            out,
             "--instances",
             "minkpanoptic",
             "--session",
@@ -392,8 +394,6 @@ def test_match_picture_ties_predicted_fruit_by_shared_points(tmp_path):
             tmp_path / "instances.parquet",
             "--settings",
             '{"reid_eval": {"iou_mode": "points"}, "report": {"match_level": 0.5, "section_length": 0}}',
-            "--out",
-            out,
         )
         == 0
     )

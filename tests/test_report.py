@@ -22,8 +22,11 @@ FIGURES = [
     "results/report/reid_levels.png",
     "results/report/growth_tracks.png",
     "results/report/fruit_counts.png",
+    # One job draws every matcher's picture of a pair: asking for one brings the other.
     "results/report/matches/nn/ground_truth/week3.png",
+    "results/report/matches/riccardi/ground_truth/week3.png",
     "results/report/matches/riccardi/ground_truth/week4.png",
+    "results/report/matches/nn/ground_truth/week4.png",
 ]
 TABLES = [
     "results/report/tables/reid_metrics.html",

@@ -1,4 +1,8 @@
-"""``fruitpipe report matches``: a top-down picture of one session pair's match decisions."""
+"""``fruitpipe report matches``: top-down pictures of one session pair's match decisions.
+
+One picture per matcher (``--picture METHOD MATCHES PNG``, repeated): the fruit, the scan and
+the tie to ground truth are read once for every matcher of the pair.
+"""
 
 from __future__ import annotations
 
@@ -13,7 +17,7 @@ if TYPE_CHECKING:
     import pandas as pd
 
 NAME = "matches"
-HELP = "top-down picture of one session pair's match decisions"
+HELP = "top-down pictures of one session pair's match decisions, one per matcher"
 KNOBS = {
     "iou_mode": ("reid_eval", "iou_mode", str),
     "level": ("report", "match_level", float),
@@ -30,8 +34,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--current-fruits", type=Path, required=True, help="current session's fruit (matched side)"
     )
-    parser.add_argument("--matches", type=Path, required=True, help="the matches table of the pair")
-    parser.add_argument("--method", required=True, help="matcher name (title)")
+    parser.add_argument(
+        "--picture",
+        nargs=3,
+        action="append",
+        required=True,
+        metavar=("METHOD", "MATCHES", "PNG"),
+        help="a matcher's name (title), its matches table of the pair and the PNG to write; once per matcher",
+    )
     parser.add_argument("--instances", required=True, help="ground_truth or a segmenter's name")
     parser.add_argument("--session", required=True, help="current session id (title)")
     parser.add_argument("--previous-session", required=True, help="previous session id (title)")
@@ -44,7 +54,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         parser,
         "report (match_level, section_start, section_length, max_points) and reid_eval.iou_mode",
     )
-    parser.add_argument("--out", type=Path, required=True, help="PNG to write")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -52,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.plots.knobs import read_knobs
 
     read_knobs(args, NAME, KNOBS)
-    with timed(f"report {NAME} -> {args.out}"):
+    with timed(f"report {NAME} -> {', '.join(png for _, _, png in args.picture)}"):
         _draw(args)
     return 0
 
@@ -68,13 +77,7 @@ def _draw(args: argparse.Namespace) -> None:
 
     previous = read_fruits(args.previous_fruits)
     current = read_fruits(args.current_fruits)
-    matches = read_matches(args.matches)
     previous_ids = previous["fruit_id"].to_numpy(np.int64)
-    unknown = np.setdiff1d(matches["previous_fruit_id"].dropna().to_numpy(np.int64), previous_ids)
-    if len(unknown):
-        raise input_error(
-            args.matches, f"matches {len(unknown)} fruit not in {args.previous_fruits} (e.g. {unknown[0]})"
-        )
     points = read_points(args.points) if args.points else None
     if args.instances == "ground_truth":
         truth = current["fruit_id"].to_numpy(np.int64)
@@ -82,24 +85,30 @@ def _draw(args: argparse.Namespace) -> None:
         if args.gt_fruits is None:
             raise FruitpipeError("predicted instances need --gt-fruits (the session's ground truth)")
         truth = _tie(args, read_fruits(args.gt_fruits), current, points)
-    try:
-        decided = decisions(previous_ids, current, truth, matches)
-    except ValueError as exc:
-        raise input_error(args.matches, str(exc)) from exc
-    title = f"{args.session} matched to {args.previous_session}: {args.method} on {args.instances} fruit" + (
-        "" if args.instances == "ground_truth" else f" (tied to ground truth at IoU > {args.level:g})"
-    )
-    plot_matches(
-        previous,
-        current,
-        decided,
-        args.out,
-        title,
-        Section(args.section_start, args.section_length),
-        None if points is None else points.xyz,
-        None if points is None else points.rgb,
-        args.max_points,
-    )
+    pictures = []  # every matches table checked before the first picture is written
+    for method, matches_path, out in args.picture:
+        matches = read_matches(matches_path)
+        unknown = np.setdiff1d(matches["previous_fruit_id"].dropna().to_numpy(np.int64), previous_ids)
+        if len(unknown):
+            what = f"matches {len(unknown)} fruit not in {args.previous_fruits} (e.g. {unknown[0]})"
+            raise input_error(matches_path, what)
+        try:
+            pictures.append((method, decisions(previous_ids, current, truth, matches), Path(out)))
+        except ValueError as exc:
+            raise input_error(matches_path, str(exc)) from exc
+    tie = "" if args.instances == "ground_truth" else f" (tied to ground truth at IoU > {args.level:g})"
+    for method, decided, out in pictures:
+        plot_matches(
+            previous,
+            current,
+            decided,
+            out,
+            f"{args.session} matched to {args.previous_session}: {method} on {args.instances} fruit{tie}",
+            Section(args.section_start, args.section_length),
+            None if points is None else points.xyz,
+            None if points is None else points.rgb,
+            args.max_points,
+        )
 
 
 def _tie(args: argparse.Namespace, gt: pd.DataFrame, predicted: pd.DataFrame, points: object) -> np.ndarray:
