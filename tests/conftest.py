@@ -12,12 +12,16 @@
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pandas as pd
@@ -44,6 +48,27 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     the cluster's settings when it is imported, and ``scontrol`` retries the absent controller.
     """
     items.sort(key=lambda item: item.path.name == "test_slurm.py")
+
+
+# The same wait happens on a machine where an earlier run left SLURM's client installed and
+# its controller stopped. Outside the SLURM tests (slurm_commands()), `scontrol` is a stand-in
+# on PATH that answers at once that there is no cluster, so the plugin finds no settings.
+NO_SLURM_BIN = Path(tempfile.mkdtemp(prefix="fruitpipe-tests-no-slurm-"))
+(NO_SLURM_BIN / "scontrol").write_text("#!/bin/sh\necho 'scontrol: no cluster in these tests' >&2\nexit 1\n")
+(NO_SLURM_BIN / "scontrol").chmod(0o755)
+atexit.register(shutil.rmtree, NO_SLURM_BIN, ignore_errors=True)
+os.environ["PATH"] = f"{NO_SLURM_BIN}{os.pathsep}{os.environ.get('PATH', '')}"
+
+
+@contextlib.contextmanager
+def slurm_commands():
+    """The real SLURM commands on PATH, for the tests that run a cluster."""
+    before = os.environ["PATH"]
+    os.environ["PATH"] = os.pathsep.join(p for p in before.split(os.pathsep) if p != str(NO_SLURM_BIN))
+    try:
+        yield
+    finally:
+        os.environ["PATH"] = before
 
 
 def fruitpipe_cli(*args: str | os.PathLike, cwd: Path | None = None) -> subprocess.CompletedProcess:

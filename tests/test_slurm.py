@@ -17,7 +17,7 @@ import shutil
 import subprocess
 
 import pytest
-from conftest import REPO, run_snakemake, workflow_products, write_config
+from conftest import REPO, run_snakemake, slurm_commands, workflow_products, write_config
 
 SCRIPT = REPO / "scripts" / "slurm_localhost.sh"
 PROFILE = REPO / "workflow" / "profiles" / "slurm"
@@ -43,14 +43,15 @@ def slurm_cluster():
         pytest.skip("a localhost SLURM cluster needs root (it installs and starts slurmctld, slurmd, munged)")
     if shutil.which("apt-get") is None and shutil.which("slurmctld") is None:
         pytest.skip("no slurmctld and no apt-get to install Debian's slurm-wlm and munge")
-    was_running = subprocess.run([SCRIPT, "status"], capture_output=True).returncode == 0
-    started = subprocess.run([SCRIPT, "start"], capture_output=True, text=True, timeout=900)
-    if started.returncode == 3:
-        pytest.skip(started.stderr.strip())
-    assert started.returncode == 0, started.stderr
-    yield
-    if not was_running:
-        subprocess.run([SCRIPT, "stop"], check=True, timeout=60)
+    with slurm_commands():
+        was_running = subprocess.run([SCRIPT, "status"], capture_output=True).returncode == 0
+        started = subprocess.run([SCRIPT, "start"], capture_output=True, text=True, timeout=900)
+        if started.returncode == 3:
+            pytest.skip(started.stderr.strip())
+        assert started.returncode == 0, started.stderr
+        yield
+        if not was_running:
+            subprocess.run([SCRIPT, "stop"], check=True, timeout=60)
 
 
 def minutes(limit: str) -> int:
