@@ -93,13 +93,18 @@ def init_args(stage):
 
 def training_settings(stage, *keys):
     """step_settings(*keys); a fine-tuning stage trains for models.finetune's length instead."""
-    settings = json.loads(step_settings(*keys))
     if MODEL_CHOICE[stage] != "finetune":
-        return json.dumps(settings, sort_keys=True)
+        return step_settings(*keys)
     budget = config["models"]["finetune"]
-    if stage == "segmenter":
+    return with_training_length(step_settings(*keys), budget["segment_epochs"], budget["matcher_steps"])
+
+
+def with_training_length(settings_json, segment_epochs, matcher_steps):
+    """``--settings`` JSON with the segmenter's epochs (every preset) and the matcher's steps set."""
+    settings = json.loads(settings_json)
+    if "segment" in settings and "presets" in settings["segment"]:
         for preset in settings["segment"]["presets"].values():
-            preset["train"]["epochs"] = budget["segment_epochs"]
-    else:
-        settings["matcher"]["train"]["steps"] = budget["matcher_steps"]
+            preset["train"]["epochs"] = segment_epochs
+    if "matcher" in settings:
+        settings["matcher"]["train"]["steps"] = matcher_steps
     return json.dumps(settings, sort_keys=True)

@@ -48,10 +48,4 @@ def pretrain_pairs(side, what, role="train"):
 
 def pretrain_settings(*keys):
     """step_settings(*keys) with the pretrain section's training length applied."""
-    settings = json.loads(step_settings(*keys))
-    if "segment" in settings and "presets" in settings["segment"]:
-        for preset in settings["segment"]["presets"].values():
-            preset["train"]["epochs"] = PRETRAIN["segment_epochs"]
-    if "matcher" in settings:
-        settings["matcher"]["train"]["steps"] = PRETRAIN["matcher_steps"]
-    return json.dumps(settings, sort_keys=True)
+    return with_training_length(step_settings(*keys), PRETRAIN["segment_epochs"], PRETRAIN["matcher_steps"])
