@@ -196,6 +196,39 @@ def test_transposed_matches_dense(device, kernel_size, stride, c_in, c_out, dtyp
     )
 
 
+@pytest.mark.parametrize("input_grad", [True, False])
+def test_submanifold_gradients_over_many_chunks_and_threads(monkeypatch, input_grad):
+    """The backward that shares one gather between both gradients, split into 64-row chunks
+    over two threads' blocks: the same gradients as dense conv3d."""
+    import fruitpipe.sparse.functional as functional
+
+    monkeypatch.setattr(functional, "_CHUNK_BYTES", 4096)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        n_batch, size = 2, 9
+        coords = random_sites(n_batch, size, 0.3, 1, seed=5, device="cpu")
+        assert coords.shape[0] > 6 * 64
+        torch.manual_seed(1)
+        layer = spnn.SubMConv3d(3, 5, 3).double()
+        feats = torch.randn(coords.shape[0], 3, dtype=torch.float64, requires_grad=input_grad)
+        out = layer(SparseTensor(coords, feats))
+        low = torch.full((3,), -(size // 2))
+        dense_in = to_dense(coords, feats.detach(), low, 1, (size,) * 3, n_batch).requires_grad_()
+        weight_dense = dense_weight(layer)
+        expected = at_sites(F.conv3d(dense_in, weight_dense, padding=1), coords, low, 1)
+        probe = torch.randn_like(expected)
+        (out.feats * probe).sum().backward()
+        (expected * probe).sum().backward()
+        assert_close(dense_layout(layer.weight.grad, layer), weight_dense.grad)
+        if input_grad:
+            assert_close(feats.grad, at_sites(dense_in.grad, coords, low, 1))
+        else:
+            assert feats.grad is None
+    finally:
+        torch.set_num_threads(threads)
+
+
 @pytest.fixture
 def one_thread():
     """Tiny problems: thread start-up would dominate the many evaluations of gradcheck."""

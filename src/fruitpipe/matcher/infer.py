@@ -13,7 +13,7 @@ from fruitpipe.matcher.support import Support, extract_supports
 
 
 def describe(
-    model: ReidModel, xyz: np.ndarray, rgb: np.ndarray, centres: np.ndarray, seed: int, chunk: int = 64
+    model: ReidModel, xyz: np.ndarray, rgb: np.ndarray, centres: np.ndarray, seed: int, chunk: int = 1024
 ) -> np.ndarray:
     """Descriptors (K, z) float32 of the fruit at ``centres`` in a scan (xyz, rgb)."""
     cfg = model.support
@@ -21,7 +21,7 @@ def describe(
     return encode(model, supports, chunk)
 
 
-def encode(model: ReidModel, supports: list[Support], chunk: int = 64) -> np.ndarray:
+def encode(model: ReidModel, supports: list[Support], chunk: int = 1024) -> np.ndarray:
     """Descriptors of ready-made support clouds, in eval mode without gradients."""
     model.eval()
     with torch.no_grad():

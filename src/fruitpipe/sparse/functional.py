@@ -8,7 +8,8 @@ though missing neighbours (zero rows) are multiplied too.
 
 The chunks are small, so on CPU blocks of them go to a private pool of single-threaded
 workers (see `parallel`). A custom autograd function recomputes the gathers
-in backward instead of storing them.
+in backward instead of storing them; for a submanifold map one gather of the output
+gradient serves both the input and the weight gradient (see `_submanifold_backward`).
 """
 
 from __future__ import annotations
@@ -94,8 +95,49 @@ def _convolve(x: torch.Tensor, kmap: KernelMap, weight: torch.Tensor) -> torch.T
     single = kmap.single_index()
     if single is None:
         return _implicit_gemm(x, kmap.table, weight.reshape(volume * c_in, c_out))
-    products = x @ weight.permute(1, 0, 2).reshape(c_in, volume * c_out)
-    return _padded(products.view(kmap.n_in * volume, c_out)).index_select(0, single)
+    # The products go straight into a buffer with the zero row already appended.
+    products = x.new_empty((kmap.n_in * volume + 1, c_out))
+    products[-1].zero_()
+    flat = weight.permute(1, 0, 2).reshape(c_in, volume * c_out)
+    torch.mm(x, flat, out=products[:-1].view(kmap.n_in, volume * c_out))
+    return products.index_select(0, single)
+
+
+def _submanifold_backward(
+    x: torch.Tensor, table: torch.Tensor, grad_out: torch.Tensor, weight: torch.Tensor, need_feats: bool
+) -> tuple[torch.Tensor | None, torch.Tensor]:
+    """Input and weight gradients of a symmetric map from one gather of `grad_out` per chunk.
+
+    With `table[i, k] = j` exactly when `table[j, K-1-k] = i`, the gradient rows
+    `grad_out[table[j, :]]` that give grad_in[j] (against the flipped weight) also give the
+    weight gradient: dW[K-1-k] = sum_j x[j]^T grad_out[table[j, k]]. So the input features
+    are never gathered, where `_weight_gradient` gathers them a second time.
+    """
+    n, volume = table.shape
+    c_in, c_out = x.shape[1], grad_out.shape[1]
+    source = _padded(grad_out)
+    flipped = weight.flip(0).transpose(1, 2).reshape(volume * c_out, c_in)
+    grad_feats = x.new_empty((n, c_in)) if need_feats else None
+    step = _chunk_rows(volume * c_out, x)
+
+    def work(block: tuple[int, int]) -> torch.Tensor:
+        first, last = block
+        grad_t = x.new_zeros((c_in, volume * c_out))
+        buffer = x.new_empty((min(step, last - first) * volume, c_out))
+        for start in range(first, last, step):
+            stop = min(last, start + step)
+            rows = stop - start
+            gathered = torch.index_select(
+                source, 0, table[start:stop].reshape(-1), out=buffer[: rows * volume]
+            ).view(rows, volume * c_out)
+            if grad_feats is not None:
+                torch.mm(gathered, flipped, out=grad_feats[start:stop])
+            grad_t.addmm_(x[start:stop].t(), gathered)
+        return grad_t
+
+    partial = run_row_blocks(n, step, x.device, work)
+    total = partial[0] if len(partial) == 1 else torch.stack(partial).sum(0)
+    return grad_feats, total.view(c_in, volume, c_out).flip(1).transpose(0, 1).contiguous()
 
 
 def _weight_grad(x: torch.Tensor, kmap: KernelMap, grad_out: torch.Tensor, shape: torch.Size) -> torch.Tensor:
@@ -124,6 +166,11 @@ class _SparseConv(torch.autograd.Function):
         kmap: KernelMap = ctx.kmap
         grad_out = grad_out.contiguous()
         grad_feats = grad_weight = None
+        if kmap.symmetric and ctx.needs_input_grad[1] and kmap.single_index() is None:
+            grad_feats, grad_weight = _submanifold_backward(
+                feats, kmap.table, grad_out, weight, ctx.needs_input_grad[0]
+            )
+            return grad_feats, grad_weight, None
         if ctx.needs_input_grad[0]:
             if kmap.symmetric:  # offset -o is the mirrored column: same table, flipped weight
                 grad_feats = _convolve(grad_out, kmap, weight.flip(0).transpose(1, 2))

@@ -24,7 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", required=True, help="trained model (results/models/matcher.pt)")
     parser.add_argument("--out", required=True, help="descriptor table to write")
     parser.add_argument("--seed", type=int, default=0, help="seed of the support subsampling (default 0)")
-    parser.add_argument("--chunk", type=int, default=64, help="fruit encoded at once (default 64)")
+    parser.add_argument("--chunk", type=int, default=1024, help="fruit encoded at once (default 1024)")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     add_settings_argument(parser, "matcher.support, matcher.network (checked against the model's)")
 
