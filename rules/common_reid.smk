@@ -58,6 +58,12 @@ def _level_args(wildcards):
     return f"--settings {shlex.quote(step_settings('reid_eval.iou_mode'))} {named}"
 
 
+def _score_args(wildcards, input, output):
+    """One ``--score METHOD MATCHES OUT`` per matcher, in the order of reid_eval.methods."""
+    return " ".join(f"--score {method} {shlex.quote(matches)} {shlex.quote(out)}"
+                    for method, matches, out in zip(REID_METHODS, input.matches, output.metrics))
+
+
 def reid_metric_files():
     """Every per-pair CSV (all levels of a method, instances source and session) the aggregate collects."""
     require_labels("results/reid_metrics.csv")

@@ -96,32 +96,32 @@ rule match_riccardi:
 
 
 rule evaluate_reid:
-    """Scores of one pair, method and instances source at each of its levels (GT, or every IoU
-    threshold of reid_eval.levels), one process for them all."""
+    """Scores of one pair and instances source for every matcher at each of its levels (GT, or
+    every IoU threshold of reid_eval.levels): one process, the tie to ground truth computed once."""
     input:
         unpack(_level_inputs),
         previous=_previous_gt_fruits,
         current=lambda wildcards: _gt_fruits(wildcards.session),
-        matches="results/matches/{method}/{instances}/{session}.parquet",
+        matches=expand("results/matches/{method}/{{instances}}/{{session}}.parquet", method=REID_METHODS),
         code=code_of("commands/reid/evaluate.py"),
     output:
-        metrics="results/metrics/reid/{method}/{instances}/{session}.csv",
+        metrics=expand("results/metrics/reid/{method}/{{instances}}/{{session}}.csv", method=REID_METHODS),
     log:
-        "results/logs/evaluate_reid/{method}/{instances}/{session}.log",
+        "results/logs/evaluate_reid/{instances}/{session}.log",
     params:
         # The levels and the IoU mode are in the command line: a change of either re-runs the
         # predicted sources' jobs only (ground_truth is scored at level GT alone).
         levels=lambda wildcards: " ".join(_levels_of(wildcards.instances)),
         level_args=_level_args,
+        scores=_score_args,
     threads: 1
     resources:
         mem_mb=2000,
         runtime=5,
     shell:
-        "fruitpipe reid evaluate --method {wildcards.method} --instances {wildcards.instances}"
-        " --session {wildcards.session} --levels {params.levels} --previous-fruits {input.previous:q}"
-        " --current-fruits {input.current:q} --matches {input.matches:q} {params.level_args}"
-        " --out {output.metrics:q} 2> {log:q}"
+        "fruitpipe reid evaluate --instances {wildcards.instances} --session {wildcards.session}"
+        " --levels {params.levels} --previous-fruits {input.previous:q} --current-fruits {input.current:q}"
+        " {params.scores} {params.level_args} 2> {log:q}"
 
 
 rule aggregate_reid:

@@ -104,8 +104,6 @@ def test_end_to_end(scenes):
     run_ok(
         "reid",
         "evaluate",
-        "--method",
-        "nn",
         "--instances",
         "ground_truth",
         "--session",
@@ -116,9 +114,9 @@ def test_end_to_end(scenes):
         d / "f1.parquet",
         "--current-fruits",
         d / "f2.parquet",
-        "--matches",
+        "--score",
+        "nn",
         d / "m_nn.parquet",
-        "--out",
         d / "gt.csv",
     )
     gt = pd.read_csv(d / "gt.csv")
@@ -144,8 +142,6 @@ def test_end_to_end(scenes):
         run_ok(
             "reid",
             "evaluate",
-            "--method",
-            "riccardi",
             "--instances",
             "seg",
             "--session",
@@ -156,8 +152,6 @@ def test_end_to_end(scenes):
             d / "f1.parquet",
             "--current-fruits",
             d / "f2.parquet",
-            "--matches",
-            d / "m_ric.parquet",
             "--predicted-fruits",
             d / "w2.pred.parquet",
             "--points",
@@ -166,7 +160,9 @@ def test_end_to_end(scenes):
             d / "w2.inst.parquet",
             "--settings",
             f'{{"reid_eval": {{"iou_mode": "{mode}"}}}}',
-            "--out",
+            "--score",
+            "riccardi",
+            d / "m_ric.parquet",
             out,
         )
         outputs.append(out)
@@ -196,8 +192,6 @@ def test_end_to_end(scenes):
     run_ok(
         "reid",
         "evaluate",
-        "--method",
-        "nn",
         "--instances",
         "seg",
         "--session",
@@ -208,15 +202,15 @@ def test_end_to_end(scenes):
         d / "f1.parquet",
         "--current-fruits",
         d / "f2.parquet",
-        "--matches",
-        d / "m_nn_pred.parquet",
         "--predicted-fruits",
         d / "w2.pred.parquet",
         "--points",
         d / "w2.parquet",
         "--predicted-instances",
         d / "w2.inst.parquet",
-        "--out",
+        "--score",
+        "nn",
+        d / "m_nn_pred.parquet",
         d / "nn_pred.csv",
     )
     nn_rows = pd.read_csv(d / "nn_pred.csv")
@@ -253,15 +247,15 @@ def test_one_call_scores_every_level_as_one_call_per_level_does(scenes, capsys):
         "--out",
         d / "m.parquet",
     )
-    common = ["reid", "evaluate", "--method", "riccardi", "--instances", "seg", "--session", "w2"]
+    common = ["reid", "evaluate", "--instances", "seg", "--session", "w2"]
     common += ["--previous-fruits", d / "f1.parquet", "--current-fruits", d / "f2.parquet"]
-    common += ["--matches", d / "m.parquet", "--predicted-fruits", d / "w2.pred.parquet"]
+    common += ["--predicted-fruits", d / "w2.pred.parquet"]
     common += ["--points", d / "w2.parquet", "--predicted-instances", d / "w2.inst.parquet"]
     levels = ["0.05", "0.30", "0.95"]
-    run_ok(*common, "--levels", *levels, "--out", d / "all.csv")
+    run_ok(*common, "--levels", *levels, "--score", "riccardi", d / "m.parquet", d / "all.csv")
     single = []
     for level in levels:
-        run_ok(*common, "--levels", level, "--out", d / f"{level}.csv")
+        run_ok(*common, "--levels", level, "--score", "riccardi", d / "m.parquet", d / f"{level}.csv")
         single.append((d / f"{level}.csv").read_text().splitlines())
     together = (d / "all.csv").read_text().splitlines()
     assert together == single[0][:1] + [row for lines in single for row in lines[1:]]
@@ -269,9 +263,37 @@ def test_one_call_scores_every_level_as_one_call_per_level_does(scenes, capsys):
         level for level in levels for _ in range(2)
     ]
     assert len(set(together[1:])) > 2  # the levels score differently
-    one_error_line(capsys, [*common, "--levels", "GT", "0.10", "--out", d / "e.csv"], "--levels", "GT")
-    one_error_line(capsys, [*common, "--levels", "0.10", "0.10", "--out", d / "e.csv"], "'0.10'", "twice")
+    # Two matchers in one call: each CSV as its own call writes it.
+    run_ok(*common, "--levels", *levels, "--score", "riccardi", d / "m.parquet", d / "r.csv",
+           "--score", "again", d / "m.parquet", d / "again.csv")  # fmt: skip
+    assert (d / "r.csv").read_text() == (d / "all.csv").read_text()
+    assert (d / "again.csv").read_text() == (d / "all.csv").read_text().replace("riccardi,", "again,")
+    score = ["--score", "riccardi", d / "m.parquet", d / "e.csv"]
+    one_error_line(capsys, [*common, "--levels", "GT", "0.10", *score], "--levels", "GT")
+    one_error_line(capsys, [*common, "--levels", "0.10", "0.10", *score], "'0.10'", "twice")
+    one_error_line(capsys, [*common, "--levels", "0.10", *score, *score], "'riccardi'", "twice")
     assert not (d / "e.csv").exists()
+    # A bad second matches table: nothing written, not even the first method's scores.
+    bad = d / "bad_matches.parquet"
+    bad.write_bytes(b"not parquet")
+    one_error_line(
+        capsys,
+        [
+            *common,
+            "--levels",
+            "0.10",
+            "--score",
+            "riccardi",
+            d / "m.parquet",
+            d / "first.csv",
+            "--score",
+            "nn",
+            bad,
+            d / "second.csv",
+        ],
+        bad,
+    )
+    assert not (d / "first.csv").exists() and not (d / "second.csv").exists()
 
 
 def one_error_line(capsys, argv, *expected):
@@ -387,8 +409,6 @@ def test_bad_inputs(scenes, capsys, tmp_path):
     common = [
         "reid",
         "evaluate",
-        "--method",
-        "nn",
         "--instances",
         "seg",
         "--session",
@@ -399,7 +419,7 @@ def test_bad_inputs(scenes, capsys, tmp_path):
         d / "f2.parquet",
     ]
     one_error_line(
-        capsys, common + ["--levels", "0.5x", "--matches", d / "m.parquet", "--out", d / "e.csv"], "--levels"
+        capsys, common + ["--levels", "0.5x", "--score", "nn", d / "m.parquet", d / "e.csv"], "--levels"
     )
     # matches computed on GT fruit do not cover the predicted fruit
     one_error_line(
@@ -408,14 +428,14 @@ def test_bad_inputs(scenes, capsys, tmp_path):
         + [
             "--levels",
             "0.1",
-            "--matches",
+            "--score",
+            "nn",
             d / "m.parquet",
+            d / "e.csv",
             "--predicted-fruits",
             d / "w2.pred.parquet",
             "--settings",
             '{"reid_eval": {"iou_mode": "sphere"}}',
-            "--out",
-            d / "e.csv",
         ],
         d / "m.parquet",
         "do not cover",
@@ -442,16 +462,16 @@ def test_bad_inputs(scenes, capsys, tmp_path):
         + [
             "--levels",
             "0.1",
-            "--matches",
+            "--score",
+            "nn",
             d / "mp.parquet",
+            d / "e.csv",
             "--predicted-fruits",
             d / "w2.pred.parquet",
             "--points",
             d / "w2.parquet",
             "--predicted-instances",
             short,
-            "--out",
-            d / "e.csv",
         ],
         short,
         "rows",
@@ -502,8 +522,6 @@ def test_empty_sessions_through_the_cli(tmp_path):
         run_ok(
             "reid",
             "evaluate",
-            "--method",
-            method,
             "--instances",
             "ground_truth",
             "--session",
@@ -514,9 +532,9 @@ def test_empty_sessions_through_the_cli(tmp_path):
             d / "f1.parquet",
             "--current-fruits",
             d / "f2.parquet",
-            "--matches",
+            "--score",
+            method,
             d / f"{method}.parquet",
-            "--out",
             d / f"{method}.csv",
         )
         rows = pd.read_csv(d / f"{method}.csv")

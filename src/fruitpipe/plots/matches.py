@@ -4,7 +4,7 @@ Every current fruit is a disc in its mean colour; the previous session's ground-
 are grey rings. A line joins a current fruit to the previous fruit its matcher chose,
 coloured by the outcome judged against ground truth (the scores' CM / MM / FM); a missed
 match (FN) is a dotted line to the fruit it should have matched; a correct no-match (TN)
-is a ring around the current fruit. The scan points, seen from above, give the context.
+is a ring around the current fruit. The scan, seen from above, gives the context.
 
 Truth per current fruit: for ground-truth instances its own id (ids are kept across
 sessions); for predicted fruit the ground-truth fruit it is tied to at an IoU level
@@ -24,6 +24,8 @@ from matplotlib.patches import Circle
 
 from fruitpipe.metrics.reid import chosen_previous, pair_labels, reid_counts
 from fruitpipe.plots.style import OUTCOME_COLOURS, OUTCOME_LABELS, OUTCOMES, new_figure, save_png
+
+RASTER_WIDTH = 600  # pixels of the scan image across the drawn section: about a scatter dot each
 
 
 def outcomes(truth_previous: np.ndarray, chosen: np.ndarray) -> np.ndarray:
@@ -207,14 +209,29 @@ def _draw_points(
     box: tuple[float, float, float, float],
     max_points: int,
 ) -> None:
-    """The scan in the box, highest points drawn last (a view from above), an even subsample."""
+    """The scan in the box seen from above, as one image: each pixel the colour of its highest
+    point (of an even subsample). One image draws in milliseconds where a scatter of 10^5
+    markers took a second per picture."""
     x0, x1, y0, y1 = box
     keep = (xyz[:, 0] >= x0) & (xyz[:, 0] <= x1) & (xyz[:, 1] >= y0) & (xyz[:, 1] <= y1)
     index = np.flatnonzero(keep)
     if len(index) > max_points:
         index = index[np.linspace(0, len(index) - 1, max_points).astype(np.int64)]
-    index = index[np.argsort(xyz[index, 2], kind="stable")]
-    colour = "#9a9a9a" if rgb is None else np.asarray(rgb, float)[index] / 255.0
-    ax.scatter(
-        xyz[index, 0], xyz[index, 1], s=1.5, c=colour, alpha=0.5, linewidths=0, zorder=1, rasterized=True
+    pixel = (x1 - x0) / RASTER_WIDTH
+    width, height = RASTER_WIDTH, max(1, int(np.ceil((y1 - y0) / pixel)))
+    column = np.clip(((xyz[index, 0] - x0) / pixel).astype(np.int64), 0, width - 1)
+    row = np.clip(((xyz[index, 1] - y0) / pixel).astype(np.int64), 0, height - 1)
+    cell = row * width + column
+    order = np.lexsort((xyz[index, 2], cell))  # by pixel, then height: each pixel's last is its top
+    top = order[np.r_[cell[order][1:] != cell[order][:-1], True]] if len(order) else order
+    colour = np.full((len(index), 3), 0x9A / 255.0) if rgb is None else np.asarray(rgb, float)[index] / 255.0
+    image = np.zeros((height * width, 4))
+    image[cell[top], :3] = colour[top]
+    image[cell[top], 3] = 0.8  # as dark as the overlapping half-transparent dots it replaces
+    ax.imshow(
+        image.reshape(height, width, 4),
+        origin="lower",
+        extent=(x0, x0 + width * pixel, y0, y0 + height * pixel),
+        interpolation="nearest",
+        zorder=1,
     )
