@@ -7,8 +7,10 @@ The demo preset is written with one more week than the season holds (``fruitpipe
 --set n_sessions=WEEKS``, seed 0) into ``WORKDIR/scans``, outside the workflow's outputs, as a
 user's scans would be. The workflow runs on the sheet of the first ``WEEKS - 1`` weeks
 (labels on the first two, fine-tuning the shipped models), then on the sheet with the last
-week added. Prints the wall time and the jobs of both runs, by rule; the peer is the first
-run (the whole season). ``--target`` is ``all`` (rule all: tables, clouds, report figures) or
+week added. Prints the wall time and the jobs of both runs, by rule, and the time of a third
+run with nothing left to do (Snakemake's own start: on a machine with SLURM's client but no
+reachable controller, the SLURM executor plugin's ``scontrol`` call adds about 9 s to every
+start); the peer is the first run (the whole season). ``--target`` is ``all`` (rule all: tables, clouds, report figures) or
 any workflow target, e.g. ``results/reid_metrics.csv``.
 """
 
@@ -81,6 +83,8 @@ def main() -> None:
         rows.append((label, seconds, jobs))
         print(f"{label}: {seconds:.1f} s wall, {sum(jobs.values())} jobs", flush=True)
         print("  " + ", ".join(f"{rule} {n}" for rule, n in sorted(jobs.items())))
+    start_s, _ = run_workflow(workdir, after, args.target)
+    print(f"Snakemake's start and up-to-date check alone (nothing to run): {start_s:.1f} s")
     (_, season_s, _), (_, week_s, _) = rows
     print(
         f"target {args.target}, 2 cores, load average {os.getloadavg()[0]:.1f}: the added week took "
