@@ -34,6 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from concurrent.futures import ThreadPoolExecutor
+
     from fruitpipe.io.points import write_points
     from fruitpipe.io.read import read_scan
     from fruitpipe.io.units import unit_mismatch
@@ -57,10 +59,14 @@ def run(args: argparse.Namespace) -> int:
         meta["dropped_invalid"],
         ", ".join(columns),
     )
-    # E57 is metres by its standard, so no other unit could be given for it.
-    mismatch = None if meta["format"] == "e57" else unit_mismatch(table.xyz, args.units)
-    if mismatch:
-        log.warning("session %s (%s): %s", Path(args.out).stem, args.scan, mismatch)
-    with timed(f"write {args.out}"):
-        write_points(args.out, table)
+    # E57 is metres by its standard, so no other unit could be given for it. The check (a
+    # neighbour search on a sample) runs beside the single-threaded Parquet write.
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        mismatch = pool.submit(
+            lambda: None if meta["format"] == "e57" else unit_mismatch(table.xyz, args.units)
+        )
+        with timed(f"write {args.out}"):
+            write_points(args.out, table)
+        if mismatch.result():
+            log.warning("session %s (%s): %s", Path(args.out).stem, args.scan, mismatch.result())
     return 0
