@@ -10,8 +10,8 @@ user's scans would be. The workflow runs on the sheet of the first ``WEEKS - 1``
 week added. Prints the wall time and the jobs of both runs, by rule, and the time of a third
 run with nothing left to do (Snakemake's own start: on a machine with SLURM's client but no
 reachable controller, the SLURM executor plugin's ``scontrol`` call adds about 9 s to every
-start); the peer is the first run (the whole season). ``--target`` is ``all`` (rule all: tables, clouds, report figures) or
-any workflow target, e.g. ``results/reid_metrics.csv``.
+start); the peer is the first run (the whole season). ``--target`` is ``all`` (rule all:
+tables, clouds, report figures) or any workflow target, e.g. ``results/reid_metrics.csv``.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 
 import pandas as pd
+from seasons import synth_sheet
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN_DIR = Path(sys.executable).parent
@@ -33,15 +34,7 @@ BIN_DIR = Path(sys.executable).parent
 
 def write_scans(folder: Path, weeks: int) -> pd.DataFrame:
     """The demo preset's season of ``weeks`` weeks, and its sheet with roles train, val, test..."""
-    folder.mkdir(parents=True, exist_ok=True)
-    subprocess.run(
-        [str(BIN_DIR / "fruitpipe"), "synth", "--preset", "demo", "--seed", "0", f"--set=n_sessions={weeks}",
-         "--out-dir", str(folder), "--sheet", str(folder / "sessions.tsv")],
-        check=True,
-    )  # fmt: skip
-    sheet = pd.read_csv(folder / "sessions.tsv", sep="\t", dtype=str, keep_default_na=False)
-    sheet["scan"] = [str(Path(p).resolve()) for p in sheet.scan]
-    sheet["labels"] = [p if p in ("", "embedded") else str(Path(p).resolve()) for p in sheet.labels]
+    sheet = synth_sheet(folder, "--preset", "demo", "--seed", "0", f"--set=n_sessions={weeks}")
     return sheet.assign(role=["train", "val"] + ["test"] * (len(sheet) - 2))
 
 

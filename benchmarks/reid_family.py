@@ -32,6 +32,7 @@ from pathlib import Path
 
 import pandas as pd
 import yaml
+from seasons import synth_sheet
 
 from fruitpipe.metrics.reid import COUNT_COLUMNS, reported_scores
 from fruitpipe.synth import role_seeds
@@ -50,17 +51,10 @@ def write_season(seed: int, preset: str, sessions: int, folder: Path) -> pd.Data
     overrides = {"n_sessions": sessions}
     if preset == "demo":
         preset, overrides = pretrain["preset"], {**pretrain["overrides"], **overrides}
-    folder.mkdir(parents=True, exist_ok=True)
-    subprocess.run(
-        [str(BIN_DIR / "fruitpipe"), "synth", "--family-member", str(seed), "--family-role", "test",
-         "--preset", preset, *(f"--set={k}={v}" for k, v in overrides.items()),
-         "--out-dir", str(folder), "--sheet", str(folder / "sessions.tsv")],
-        check=True,
+    return synth_sheet(
+        folder, "--family-member", str(seed), "--family-role", "test", "--preset", preset,
+        *(f"--set={k}={v}" for k, v in overrides.items()),
     )  # fmt: skip
-    sheet = pd.read_csv(folder / "sessions.tsv", sep="\t", dtype=str, keep_default_na=False)
-    sheet["scan"] = [str(Path(p).resolve()) for p in sheet.scan]
-    sheet["labels"] = [p if p in ("", "embedded") else str(Path(p).resolve()) for p in sheet.labels]
-    return sheet
 
 
 def run_mode(sheet: pd.DataFrame, mode: str, workdir: Path, cores: int) -> None:

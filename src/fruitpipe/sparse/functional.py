@@ -14,6 +14,8 @@ gradient serves both the input and the weight gradient (see `_submanifold_backwa
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import torch
 
 from fruitpipe.sparse.kernel_map import KernelMap
@@ -33,6 +35,21 @@ def _padded(x: torch.Tensor) -> torch.Tensor:
     return torch.cat([x, x.new_zeros((1, x.shape[1]))])
 
 
+def _gathered_chunks(
+    source: torch.Tensor, table: torch.Tensor, block: tuple[int, int], step: int
+) -> Iterator[tuple[int, int, torch.Tensor]]:
+    """``(start, stop, rows)`` per chunk of a row block: ``rows[i]`` is the (volume * C) row of
+    ``source``'s rows at ``table[start + i]``, gathered into one buffer reused by every chunk."""
+    first, last = block
+    volume, width = table.shape[1], source.shape[1]
+    buffer = source.new_empty((min(step, last - first) * volume, width))
+    for start in range(first, last, step):
+        stop = min(last, start + step)
+        rows = stop - start
+        gathered = torch.index_select(source, 0, table[start:stop].reshape(-1), out=buffer[: rows * volume])
+        yield start, stop, gathered.view(rows, volume * width)
+
+
 def _implicit_gemm(x: torch.Tensor, table: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
     """out[i] = sum_k x[table[i, k]] @ w[k], with `weight` flattened to (volume * Cin, Cout)."""
     n_out, volume = table.shape
@@ -42,15 +59,8 @@ def _implicit_gemm(x: torch.Tensor, table: torch.Tensor, weight: torch.Tensor) -
     step = _chunk_rows(volume * c_in, x)
 
     def work(block: tuple[int, int]) -> None:
-        first, last = block
-        buffer = x.new_empty((min(step, last - first) * volume, c_in))
-        for start in range(first, last, step):
-            stop = min(last, start + step)
-            rows = stop - start
-            gathered = torch.index_select(
-                source, 0, table[start:stop].reshape(-1), out=buffer[: rows * volume]
-            )
-            torch.mm(gathered.view(rows, volume * c_in), weight, out=out[start:stop])
+        for start, stop, gathered in _gathered_chunks(source, table, block, step):
+            torch.mm(gathered, weight, out=out[start:stop])
 
     run_row_blocks(n_out, step, x.device, work)
     return out
@@ -68,16 +78,9 @@ def _weight_gradient(x: torch.Tensor, table: torch.Tensor, grad_out: torch.Tenso
     step = _chunk_rows(volume * c_in, x)
 
     def work(block: tuple[int, int]) -> torch.Tensor:
-        first, last = block
         grad_t = x.new_zeros((grad_out.shape[1], volume * c_in))
-        buffer = x.new_empty((min(step, last - first) * volume, c_in))
-        for start in range(first, last, step):
-            stop = min(last, start + step)
-            rows = stop - start
-            gathered = torch.index_select(
-                source, 0, table[start:stop].reshape(-1), out=buffer[: rows * volume]
-            )
-            grad_t.addmm_(grad_out[start:stop].t(), gathered.view(rows, volume * c_in))
+        for start, stop, gathered in _gathered_chunks(source, table, block, step):
+            grad_t.addmm_(grad_out[start:stop].t(), gathered)
         return grad_t
 
     partial = run_row_blocks(n_out, step, x.device, work)
@@ -121,15 +124,8 @@ def _submanifold_backward(
     step = _chunk_rows(volume * c_out, x)
 
     def work(block: tuple[int, int]) -> torch.Tensor:
-        first, last = block
         grad_t = x.new_zeros((c_in, volume * c_out))
-        buffer = x.new_empty((min(step, last - first) * volume, c_out))
-        for start in range(first, last, step):
-            stop = min(last, start + step)
-            rows = stop - start
-            gathered = torch.index_select(
-                source, 0, table[start:stop].reshape(-1), out=buffer[: rows * volume]
-            ).view(rows, volume * c_out)
+        for start, stop, gathered in _gathered_chunks(source, table, block, step):
             if grad_feats is not None:
                 torch.mm(gathered, flipped, out=grad_feats[start:stop])
             grad_t.addmm_(x[start:stop].t(), gathered)
