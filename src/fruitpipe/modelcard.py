@@ -63,8 +63,8 @@ def model_card(
         "",
         purpose,
         "",
-        "Reproduce with `snakemake --cores 2 pretrain` (docs/models.md): the same seeds, settings "
-        "and thread count give the same weights.",
+        "Reproduce with `snakemake --cores 2 pretrain` (docs/models.md): the code of the commit "
+        "below, the same seeds, settings and thread count give the same weights.",
         "",
         "| | |",
         "|---|---|",
