@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 import pyarrow.parquet as pq
+from seasons import synth_sheet
 
 ROOT = Path(__file__).resolve().parents[1]
 FRUITPIPE = str(Path(sys.executable).parent / "fruitpipe")
@@ -41,24 +42,15 @@ def timed(*argv: str | Path) -> tuple[float, float]:
 
 def prepare(folder: Path, length: float) -> dict[str, Path]:
     """Two weeks of a ``length`` m demo row: points and ground-truth fruit of each."""
-    folder.mkdir(parents=True, exist_ok=True)
-    sheet = folder / "sessions.tsv"
-    timed("synth", "--preset", "demo", "--seed", "0", f"--set=row_length={length}", "--set=n_sessions=2",
-          "--out-dir", folder, "--sheet", sheet)  # fmt: skip
-    rows = [line.split("\t") for line in sheet.read_text().splitlines()]
-    header, body = rows[0], rows[1:]
+    sheet = synth_sheet(
+        folder, "--preset", "demo", "--seed", "0", f"--set=row_length={length}", "--set=n_sessions=2"
+    )
     paths = {}
-    for row in body:
-        entry = dict(zip(header, row))
-        week = entry["session"]
-        scan, labels = folder / Path(entry["scan"]).name, entry["labels"]
-        extra = (
-            [] if not labels else ["--labels", labels if labels == "embedded" else folder / Path(labels).name]
-        )
-        points, fruits = folder / f"{week}.points.parquet", folder / f"{week}.fruits.parquet"
-        timed("ingest", scan, *extra, "--out", points)
+    for row in sheet.itertuples():
+        points, fruits = folder / f"{row.session}.points.parquet", folder / f"{row.session}.fruits.parquet"
+        timed("ingest", row.scan, *(["--labels", row.labels] if row.labels else []), "--out", points)
         timed("segment", "fruits", points, "--out", fruits)
-        paths[f"{week}.points"], paths[f"{week}.fruits"] = points, fruits
+        paths[f"{row.session}.points"], paths[f"{row.session}.fruits"] = points, fruits
     return paths
 
 

@@ -272,6 +272,8 @@ def test_one_call_scores_every_level_as_one_call_per_level_does(scenes, capsys):
     one_error_line(capsys, [*common, "--levels", "GT", "0.10", *score], "--levels", "GT")
     one_error_line(capsys, [*common, "--levels", "0.10", "0.10", *score], "'0.10'", "twice")
     one_error_line(capsys, [*common, "--levels", "0.10", *score, *score], "'riccardi'", "twice")
+    other = ["--score", "nn", d / "m.parquet", d / "e.csv"]
+    one_error_line(capsys, [*common, "--levels", "0.10", *score, *other], "output", "e.csv", "twice")
     assert not (d / "e.csv").exists()
     # A bad second matches table: nothing written, not even the first method's scores.
     bad = d / "bad_matches.parquet"

@@ -103,10 +103,11 @@ def run(args: argparse.Namespace) -> int:
 
     args.iou_mode = read_settings(args.settings, "reid evaluate")["reid_eval"]["iou_mode"]
     thresholds = parse_levels(args.levels)
-    methods = [method for method, _, _ in args.score]
-    repeated = [method for index, method in enumerate(methods) if method in methods[:index]]
-    if repeated:
-        raise FruitpipeError(f"--score: method {repeated[0]!r} is given twice")
+    for what, column in (("method", 0), ("output", 2)):
+        names = [score[column] for score in args.score]
+        repeated = [name for index, name in enumerate(names) if name in names[:index]]
+        if repeated:
+            raise FruitpipeError(f"--score: {what} {repeated[0]!r} is given twice")
     previous = read_fruits(args.previous_fruits)
     current_gt = read_fruits(args.current_fruits)
     previous_ids = previous["fruit_id"].to_numpy(np.int64)
