@@ -13,6 +13,7 @@ from fruitpipe.segment.data import (
     instance_centres,
     sample_batch,
     scene_from_points,
+    thinned,
 )
 from fruitpipe.segment.infer import segment_row
 from fruitpipe.segment.loss import LossWeights, lovasz_softmax, segmentation_loss
@@ -129,6 +130,28 @@ def test_augmented_offsets_point_at_the_augmented_fruit_centre():
         instance_centres(np.array([[0.0, 0, 0], [2, 0, 0], [5, 5, 5]]), np.array([3, 3, 0])),
         [[1, 0, 0], [1, 0, 0], [0, 0, 0]],
     )
+
+
+def test_paper_augmentation_keeps_every_point_and_its_colour():
+    scene = scene_from_points(toy_row())
+    paper = SegmenterAugmentation(keep=(1.0, 1.0), light_gain=0.0, light_tint=0.0)
+    b = sample_batch([scene], 1, 10.0, paper, np.random.default_rng(0))
+    assert len(b.xyz) == len(scene.xyz)
+    assert np.array_equal(np.sort(b.rgb, axis=0), np.sort(scene.rgb, axis=0))
+
+
+def test_density_and_light_augmentation_thin_the_crop_and_relight_it():
+    scene = scene_from_points(toy_row())
+    idx = np.arange(10_000)
+    kept = thinned(idx, (0.5, 0.5), np.random.default_rng(0))
+    assert np.all(np.diff(kept) > 0) and abs(len(kept) - 5_000) < 200
+    assert thinned(idx, (1.0, 1.0), np.random.default_rng(0)) is idx
+    aug = SegmenterAugmentation(keep=(0.3, 0.6), light_gain=0.25, light_tint=0.08)
+    b = sample_batch([scene], 1, 10.0, aug, np.random.default_rng(3))
+    assert 0.25 * len(scene.xyz) < len(b.xyz) < 0.65 * len(scene.xyz)
+    assert np.all((b.rgb >= 0) & (b.rgb <= 1))
+    ratio = b.rgb.mean(axis=0) / scene.rgb.mean(axis=0)  # one factor per channel, up to sampling
+    assert np.all(np.abs(ratio - 1) > 0.005) and np.all(np.abs(ratio - 1) < 0.6)
 
 
 def test_network_returns_per_point_outputs():

@@ -69,7 +69,8 @@ def test_nested_and_partial_dataclass_defaults_are_the_schema_defaults():
     preset = resolve({"segment": {"presets": {"p": {}}}})["segment"]["presets"]["p"]
     built = dataclasses.asdict(SegmentConfig())
     built["train"].pop("seed")  # set by --seed, not a config key
-    built["train"]["augment"]["scale"] = list(built["train"]["augment"]["scale"])
+    for pair in ("scale", "keep"):
+        built["train"]["augment"][pair] = list(built["train"]["augment"][pair])
     assert built == preset == config_yaml()["segment"]["presets"]["cpu"]
 
 

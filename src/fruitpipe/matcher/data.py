@@ -22,6 +22,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from fruitpipe.lighting import random_light
 from fruitpipe.matcher.settings import MatcherAugmentation
 from fruitpipe.matcher.summary import relit
 from fruitpipe.matcher.support import Support
@@ -238,8 +239,7 @@ def augment_support(
 
 def session_light(aug: MatcherAugmentation, rng: np.random.Generator) -> np.ndarray:
     """A session's colour gain (3,): brightness U(1 − g, 1 + g) times a per-channel tint."""
-    gain = rng.uniform(1.0 - aug.light_gain, 1.0 + aug.light_gain)
-    return gain * (1.0 + rng.normal(0, aug.light_tint, 3))
+    return random_light(aug.light_gain, aug.light_tint, rng)
 
 
 def augment_pair(pair: Pair, aug: MatcherAugmentation, rng: np.random.Generator) -> Pair:

@@ -649,18 +649,18 @@ properties:
         type: array
         items: {type: integer, minimum: 100000, maximum: 199999}
         minItems: 1
-        default: [100001, 100002, 100003, 100004]
+        default: [100001, 100002, 100003, 100004, 100005, 100006, 100007, 100008]
       tune_members:
         description: Family seeds of role tune that select checkpoints, bandwidth and thresholds.
         type: array
         items: {type: integer, minimum: 200000, maximum: 299999}
         minItems: 1
-        default: [200001]
+        default: [200001, 200002]
       segment_epochs:
         description: Epochs of the segmenter's training (the preset's other training knobs apply).
         type: integer
         minimum: 1
-        default: 32
+        default: 40
       matcher_steps:
         description: Steps of the matcher's training (the matcher section's other knobs apply).
         type: integer
@@ -798,6 +798,15 @@ $defs:
                 default: [0.97, 1.03]
               jitter_sigma: {type: number, minimum: 0, default: 0.0005, description: Per-point noise (m).}
               jitter_clip: {type: number, minimum: 0, default: 0.002, description: Noise clip (m).}
+              keep:
+                description: "Share of a crop's points kept, uniform in [low, high] per crop (another scan density); [1, 1] keeps all."
+                type: array
+                items: {type: number, exclusiveMinimum: 0, maximum: 1}
+                minItems: 2
+                maxItems: 2
+                default: [0.4, 1.0]
+              light_gain: {type: number, minimum: 0, maximum: 1, default: 0.25, description: "Per crop, colours x U(1 - this, 1 + this) (another light)."}
+              light_tint: {type: number, minimum: 0, default: 0.08, description: "Per crop, colours x (1 + N(0, this)) per channel (another white balance)."}
       infer:
         description: Full-row inference - tiles, stitching and mean shift.
         type: object

@@ -7,6 +7,10 @@ then turned by a random yaw, flipped in x and y, scaled in x and y, and jittered
 offset targets are the instance centres moved by the same transform, so they point to the
 centre of the *augmented* fruit (the features are the augmented xyz too; the reference fed
 the un-augmented xyz).
+
+Beyond the paper, a crop may keep only a random share of its points and see its colours under
+a random light: a model shipped to other rows meets other scan resolutions and other weather,
+and must not learn the density and the light of the seasons it trained on.
 """
 
 from __future__ import annotations
@@ -17,19 +21,24 @@ import numpy as np
 
 from fruitpipe.geometry.tiles import row_axis
 from fruitpipe.io.points import PointTable
+from fruitpipe.lighting import random_light
 from fruitpipe.settings import from_schema, preset_defaults
 
 
 @dataclass
 @from_schema(lambda: preset_defaults("train")["augment"])
 class SegmenterAugmentation:
-    """SegmenterAugmentation knobs (paper: yaw, x/y flips, x/y scale in [0.97, 1.03], jitter)."""
+    """SegmenterAugmentation knobs (paper: yaw, x/y flips, x/y scale in [0.97, 1.03], jitter; beyond
+    it: point thinning and a random light)."""
 
     yaw: bool
     flip: bool
     scale: tuple[float, float]
     jitter_sigma: float  # metres
     jitter_clip: float
+    keep: tuple[float, float]  # share of a crop's points kept, U(low, high) per crop
+    light_gain: float  # per crop: colours x U(1 - this, 1 + this) ...
+    light_tint: float  # ... times (1 + N(0, this)) per channel
 
 
 @dataclass
@@ -111,6 +120,15 @@ def augment(
     return out_xyz, out_centre
 
 
+def thinned(idx: np.ndarray, keep: tuple[float, float], rng: np.random.Generator) -> np.ndarray:
+    """A random subset of ``idx`` (order kept) holding a share U(*keep) of it: another density."""
+    lo, hi = keep
+    if lo >= 1.0:
+        return idx
+    share = rng.uniform(lo, hi)
+    return idx[rng.random(len(idx)) < share]
+
+
 @dataclass
 class Batch:
     """Concatenated crops: per-point inputs and targets, and each point's sample index."""
@@ -129,13 +147,14 @@ def sample_batch(
     parts = []
     for b in range(batch_size):
         scene = scenes[rng.integers(len(scenes))]
-        idx = crop_indices(scene, width, rng)
+        idx = thinned(crop_indices(scene, width, rng), aug.keep, rng)
         origin = bbox_middle(scene.xyz[idx])
         xyz, centre = augment(scene.xyz[idx] - origin, scene.centre[idx] - origin, aug, rng)
         fruit = scene.instance[idx] > 0
-        parts.append(
-            (xyz, scene.rgb[idx], np.full(len(idx), b), fruit, np.where(fruit[:, None], centre - xyz, 0.0))
-        )
+        rgb = scene.rgb[idx]
+        if aug.light_gain > 0 or aug.light_tint > 0:
+            rgb = np.clip(rgb * random_light(aug.light_gain, aug.light_tint, rng), 0.0, 1.0)
+        parts.append((xyz, rgb, np.full(len(idx), b), fruit, np.where(fruit[:, None], centre - xyz, 0.0)))
     xyz, rgb, batch, fruit, offset = (np.concatenate(p) for p in zip(*parts))
     return Batch(
         xyz.astype(np.float32),
