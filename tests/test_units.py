@@ -16,6 +16,7 @@ from plyfile import PlyData, PlyElement
 from test_workflow_sheet import HEADER, failure, snakemake_in_process, workdir_with_sheet
 
 from fruitpipe.cli import main
+from fruitpipe.errors import FruitpipeError
 from fruitpipe.io.points import read_points
 
 PER_METRE = {"m": 1, "cm": 100, "mm": 1000}
@@ -104,6 +105,19 @@ def test_millimetre_scan_read_as_metres_is_named_in_a_warning(tmp_path, capsys):
     assert "if its coordinates are in mm, give that unit" in warning
     ingest(tmp_path / "week3.parquet", scan, "--units", "mm")
     assert warnings_of(capsys) == []
+
+
+def test_a_failing_unit_check_leaves_no_point_table(tmp_path, monkeypatch, capsys):
+    import fruitpipe.io.units
+
+    def broken(xyz, units):
+        raise FruitpipeError("unit check failed")
+
+    monkeypatch.setattr(fruitpipe.io.units, "unit_mismatch", broken)
+    scan, out = write_ply(tmp_path / "plant.ply", plant_mm() / 1000), tmp_path / "week1.parquet"
+    assert main(["ingest", str(scan), "--out", str(out)]) != 0
+    assert "unit check failed" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == [scan]
 
 
 def test_metre_scan_read_as_metres_gets_no_warning(tmp_path, capsys):

@@ -60,13 +60,19 @@ def run(args: argparse.Namespace) -> int:
         ", ".join(columns),
     )
     # E57 is metres by its standard, so no other unit could be given for it. The check (a
-    # neighbour search on a sample) runs beside the single-threaded Parquet write.
+    # neighbour search on a sample) runs beside the single-threaded Parquet write; should it
+    # fail, the table just written goes too, so that no output is left.
     with ThreadPoolExecutor(max_workers=1) as pool:
         mismatch = pool.submit(
             lambda: None if meta["format"] == "e57" else unit_mismatch(table.xyz, args.units)
         )
         with timed(f"write {args.out}"):
             write_points(args.out, table)
-        if mismatch.result():
-            log.warning("session %s (%s): %s", Path(args.out).stem, args.scan, mismatch.result())
+        try:
+            warning = mismatch.result()
+        except BaseException:
+            Path(args.out).unlink(missing_ok=True)
+            raise
+    if warning:
+        log.warning("session %s (%s): %s", Path(args.out).stem, args.scan, warning)
     return 0
