@@ -200,6 +200,7 @@ pretrain:
   tune_members: [200001, 200002]  # family seeds, role tune: checkpoint, bandwidth and threshold selection
   segment_epochs: 40      # the segmenter's epochs (the segment preset's other knobs apply)
   matcher_steps: 300      # the matcher's steps (the matcher section's other knobs apply)
+  tie_iou: 0.25           # the matcher also learns on the new segmenter's fruit, tied to ground truth above this IoU
   out_dir: models         # relative to the repository
 
 # Cluster runs (docs/cluster.md): GPUs the training rules ask for.

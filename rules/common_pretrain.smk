@@ -3,7 +3,8 @@
 #   PRETRAIN_MEMBERS           {member seed (text): role}, train members first.
 #   pretrain_sessions(member)  the member's planned sessions (fruitpipe.synth PlannedSession).
 #   pretrain_points(role, every=1)   point tables of the members of a role (every n-th session).
-#   pretrain_pairs(side, what, role="train")  points or ground-truth fruit of one side of every
+#   pretrain_pairs(side, what, role="train")  points, ground-truth fruit or tied predicted fruit
+#                                    ("points" | "fruits" | "tied") of one side of every
 #                                    consecutive pair of the role's members (side 0 = previous).
 #   pretrain_settings(section)       the --settings of a pretraining step: the config's sections
 #                                    with the pretrain section's epochs / steps.
@@ -40,8 +41,7 @@ def pretrain_points(role, every=1):
 
 
 def pretrain_pairs(side, what, role="train"):
-    folder = "points" if what == "points" else "fruits"
-    return [f"results/pretrain/{folder}/{m}/{pair[side].name}.parquet"
+    return [f"results/pretrain/{what}/{m}/{pair[side].name}.parquet"
             for m, r in PRETRAIN_MEMBERS.items() if r == role
             for pair in zip(pretrain_sessions(m)[:-1], pretrain_sessions(m)[1:])]
 

@@ -2,7 +2,9 @@
 # seasons (config `pretrain`, docs/models.md) are written, ingested and labelled under
 # results/pretrain/; the segmenter learns from every train member's sessions and is selected on
 # the tune members', the matcher and the nearest-neighbour threshold learn from every
-# consecutive pair of the train members, the classical rules are tuned on the tune members.
+# consecutive pair of the train members (the matcher also from the same pairs as the new
+# segmenter sees them: its fruit tied to the ground truth), the classical rules are tuned on
+# the tune members.
 # The install job copies the four models into models/ beside their model cards; it is the one
 # job that writes outside results/, and models/ are no rule's outputs, so the rest of the
 # workflow reads them without ever planning to retrain them.
@@ -100,12 +102,51 @@ use rule segment_baseline_tune as pretrain_classical with:
         init="",
 
 
+use rule segment_infer as pretrain_infer with:
+    input:
+        model=rules.pretrain_segmenter.output.model,
+        points="results/pretrain/points/{member}/{week}.parquet",
+        code=code_of("commands/segment/infer.py"),
+    output:
+        instances="results/pretrain/instances/{member}/{week}.parquet",
+        fruits="results/pretrain/predicted/{member}/{week}.parquet",
+    log:
+        "results/logs/pretrain_infer/{member}/{week}.log",
+    benchmark:
+        "results/benchmarks/pretrain_infer/{member}/{week}.tsv"
+
+
+rule pretrain_tie:
+    """A train member's predicted fruit named by the ground-truth fruit they stand for."""
+    input:
+        points="results/pretrain/points/{member}/{week}.parquet",
+        fruits="results/pretrain/fruits/{member}/{week}.parquet",
+        instances=rules.pretrain_infer.output.instances,
+        predicted=rules.pretrain_infer.output.fruits,
+        code=code_of("commands/reid/tie.py"),
+    output:
+        tied="results/pretrain/tied/{member}/{week}.parquet",
+    log:
+        "results/logs/pretrain_tie/{member}/{week}.log",
+    params:
+        iou=PRETRAIN["tie_iou"],
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=5,
+    shell:
+        "fruitpipe reid tie --points {input.points:q} --fruits {input.fruits:q}"
+        " --predicted-instances {input.instances:q} --predicted-fruits {input.predicted:q}"
+        " --iou {params.iou} --out {output.tied:q} 2> {log:q}"
+
+
 use rule train_matcher as pretrain_matcher with:
     input:
-        previous_points=pretrain_pairs(0, "points"),
-        previous_fruits=pretrain_pairs(0, "fruits"),
-        current_points=pretrain_pairs(1, "points"),
-        current_fruits=pretrain_pairs(1, "fruits"),
+        # Every pair twice: on its ground-truth fruit and on the shipped segmenter's, tied.
+        previous_points=pretrain_pairs(0, "points") * 2,
+        previous_fruits=pretrain_pairs(0, "fruits") + pretrain_pairs(0, "tied"),
+        current_points=pretrain_pairs(1, "points") * 2,
+        current_fruits=pretrain_pairs(1, "fruits") + pretrain_pairs(1, "tied"),
         code=code_of("commands/reid/train.py"),
     output:
         model="results/pretrain/models/matcher.pt",

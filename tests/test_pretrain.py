@@ -12,6 +12,8 @@ from conftest import planned_jobs, run_snakemake, write_config
 
 from fruitpipe.matcher.model import load_model
 from fruitpipe.segment.train import load_checkpoint
+from fruitpipe.synth.family import draw_params
+from fruitpipe.synth.params import planned_sessions
 
 MODELS = ["segmenter.pt", "classical.json", "matcher.pt", "nn_threshold.json"]
 
@@ -19,7 +21,7 @@ MODELS = ["segmenter.pt", "classical.json", "matcher.pt", "nn_threshold.json"]
 def tiny_pretrain(out_dir) -> dict:
     return {
         "preset": "tiny",
-        "overrides": {},
+        "overrides": {"n_sessions": 3},  # two pairs: the predicted-fruit pairs segment each session
         "train_members": [100001],
         "tune_members": [200001],
         "segment_epochs": 1,
@@ -35,6 +37,8 @@ def test_the_default_pretraining_plans_its_members_and_one_job_per_model(tiny_se
     assert jobs["pretrain_ingest"] == jobs["pretrain_gt_fruits"] >= 10 * 5  # seasons of 5-8 weeks
     for rule in ("pretrain_segmenter", "pretrain_classical", "pretrain_matcher", "pretrain_nn", "pretrain"):
         assert jobs[rule] == 1
+    train_sessions = sum(len(planned_sessions(draw_params(seed, "train"))) for seed in range(100001, 100009))
+    assert jobs["pretrain_infer"] == jobs["pretrain_tie"] == train_sessions  # the matcher's predicted fruit
 
 
 def test_pretraining_installs_reproducible_models_with_cards(tiny_season, tmp_path):
@@ -55,6 +59,9 @@ def test_pretraining_installs_reproducible_models_with_cards(tiny_season, tmp_pa
     _, cfg, _ = load_checkpoint(str(out / "segmenter.pt"))
     assert cfg.model.voxel_size == 0.01  # the tiny preset's network
     load_model(out / "matcher.pt")
+    pairs = json.loads((tmp_path / "results" / "pretrain" / "models" / "matcher.json").read_text())["pairs"]
+    folders = [pair["current"].split("/")[2] for pair in pairs]
+    assert folders == ["fruits"] * (len(pairs) // 2) + ["tied"] * (len(pairs) // 2)  # every pair twice
     # The same seeds and settings give the same models: retrain and reinstall.
     first = {name: weights(out / name) for name in ("segmenter.pt", "matcher.pt")}
     for path in (tmp_path / "results" / "pretrain" / "models").iterdir():

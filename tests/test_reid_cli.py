@@ -542,3 +542,37 @@ def test_empty_sessions_through_the_cli(tmp_path):
         rows = pd.read_csv(d / f"{method}.csv")
         assert len(rows) == 2 and (rows[["CM", "MM", "FM", "TN", "FN"]].to_numpy() == 0).all()
         assert rows["mF1"].isna().all()  # nothing to score: undefined, an empty cell
+
+
+def test_tie_names_predicted_fruit_by_their_ground_truth(scenes):
+    from fruitpipe.matcher.data import UNTIED_IDS
+
+    gt, pred = scenes / "w2.gt.parquet", read_fruits(scenes / "w2.pred.parquet")
+    run_ok("segment", "fruits", scenes / "w2.parquet", "--out", gt)
+    common = ["reid", "tie", "--points", scenes / "w2.parquet", "--fruits", gt]
+    common += [
+        "--predicted-instances",
+        scenes / "w2.inst.parquet",
+        "--predicted-fruits",
+        scenes / "w2.pred.parquet",
+    ]
+    # Predictions 7, 8, 9: GT1 exactly (IoU 1); GT2 and GT4 merged (IoU 0.5 with each, the tie
+    # goes to the first); background points (no fruit).
+    run_ok(*common, "--iou", "0.25", "--out", scenes / "tied.parquet")
+    tied = read_fruits(scenes / "tied.parquet")
+    assert tied["fruit_id"].tolist() == [1, 2, UNTIED_IDS]
+    columns = ["x", "y", "z", "radius", "n_points", "red"]
+    assert tied[columns].equals(pred[columns])  # the prediction's own centre, size and colour
+    run_ok(*common, "--iou", "0.6", "--out", scenes / "strict.parquet")
+    assert read_fruits(scenes / "strict.parquet")["fruit_id"].tolist() == [1, UNTIED_IDS, UNTIED_IDS + 1]
+
+
+def test_untied_fruit_of_two_sessions_are_no_match():
+    from fruitpipe.matcher.data import UNTIED_IDS, Pair, SessionFruits
+
+    def fruits(ids):
+        return SessionFruits(np.array(ids, np.int64), np.zeros((len(ids), 3)), [None] * len(ids))
+
+    pair = Pair.of_sessions(fruits([1, UNTIED_IDS, 5]), fruits([UNTIED_IDS, 5, UNTIED_IDS + 1, 9]))
+    assert pair.target.tolist() == [0, 3, 0, 0]
+    assert Pair(fruits([1, UNTIED_IDS]), fruits([UNTIED_IDS])).target.tolist() == [2]  # one session, itself

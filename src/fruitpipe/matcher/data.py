@@ -27,6 +27,9 @@ from fruitpipe.matcher.settings import MatcherAugmentation
 from fruitpipe.matcher.summary import relit
 from fruitpipe.matcher.support import Support
 
+UNTIED_IDS = 1 << 31  # fruit ids from here up: predicted fruit tied to no ground truth (reid tie)
+_CURRENT_UNTIED = 1 << 30  # their offset on a pair's current side, so they match no previous one
+
 
 @dataclass
 class SessionFruits:
@@ -57,6 +60,16 @@ class Pair:
 
     previous: SessionFruits
     current: SessionFruits
+
+    @classmethod
+    def of_sessions(cls, previous: SessionFruits, current: SessionFruits) -> Pair:
+        """The pair of two sessions' tables; untied fruit (ids from :data:`UNTIED_IDS`) are
+        numbered apart on the current side, as they stand for no fruit of the other session."""
+        ids = current.fruit_id.astype(np.int64)
+        untied = ids >= UNTIED_IDS
+        if untied.any():
+            current = replace(current, fruit_id=np.where(untied, ids + _CURRENT_UNTIED, ids))
+        return cls(previous, current)
 
     @property
     def target(self) -> np.ndarray:

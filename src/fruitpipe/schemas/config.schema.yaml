@@ -666,6 +666,12 @@ properties:
         type: integer
         minimum: 1
         default: 300
+      tie_iou:
+        description: "IoU above which the new segmenter's fruit of a train member stands for a ground-truth fruit (the matcher's predicted-fruit pairs)."
+        type: number
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        default: 0.25
       out_dir:
         description: Folder the models and their cards are installed in (relative to the repository).
         type: string

@@ -30,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
             f"--{side}-fruits",
             nargs="+",
             required=True,
-            help=f"{side} session's ground-truth fruit table, one per training pair",
+            help=f"{side} session's ground-truth (or tied) fruit table, one per training pair",
         )
     parser.add_argument("--out", required=True, help="model file to write (results/models/matcher.pt)")
     parser.add_argument("--summary", help="JSON file with the validation figures of the run")
@@ -111,7 +111,9 @@ def _train(args: argparse.Namespace) -> int:
         check_fits(args.init, init, support.to_dict(), matcher.to_dict())
     with timed("support clouds of the training pairs"):
         pairs = [
-            Pair(_load_session(pp, pf, support, train.seed), _load_session(cp, cf, support, train.seed))
+            Pair.of_sessions(
+                _load_session(pp, pf, support, train.seed), _load_session(cp, cf, support, train.seed)
+            )
             for pp, pf, cp, cf in zip(*lists)
         ]
     with timed(f"training the matcher for {train.steps} steps"):
