@@ -114,7 +114,7 @@ segment:
         val_every: 4                    # epochs between checkpoint selections on val
         loss: {ce: 2.0, lovasz: 10.0, offset: 10.0}      # the paper's weights
         augment: {yaw: true, flip: true, scale: [0.97, 1.03], jitter_sigma: 0.0005, jitter_clip: 0.002,
-                  keep: [0.4, 1.0], light_gain: 0.25, light_tint: 0.08}  # beyond the paper: other densities and light
+                  keep: [1.0, 1.0], light_gain: 0.0, light_tint: 0.0}  # thinning and relighting: off (docs/models.md)
       infer:
         tile_width: 0.3                 # (m)
         tile_overlap: 0.1               # (m) keeps fruit up to overlap/2 - seam_margin radius whole
@@ -196,11 +196,12 @@ models:
 pretrain:
   preset: demo            # synth preset the members are drawn at
   overrides: {row_length: 1.0}  # on every member: a 1 m row, minutes per season
-  train_members: [100001, 100002, 100003, 100004, 100005, 100006, 100007, 100008]  # family seeds, role train
-  tune_members: [200001, 200002]  # family seeds, role tune: checkpoint, bandwidth and threshold selection
-  segment_epochs: 40      # the segmenter's epochs (the segment preset's other knobs apply)
+  train_members: [100001, 100002, 100003, 100004]  # family seeds, role train
+  tune_members: [200001]  # family seeds, role tune: checkpoint, bandwidth and threshold selection
+  segment_epochs: 32      # the segmenter's epochs (the segment preset's other knobs apply)
   matcher_steps: 300      # the matcher's steps (the matcher section's other knobs apply)
-  tie_iou: 0.25           # the matcher also learns on the new segmenter's fruit, tied to ground truth above this IoU
+  tied_pairs: false       # true: the matcher also learns on the new segmenter's fruit, tied to ground truth ...
+  tie_iou: 0.25           # ... above this IoU
   out_dir: models         # relative to the repository
 
 # Cluster runs (docs/cluster.md): GPUs the training rules ask for.

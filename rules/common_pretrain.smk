@@ -6,6 +6,9 @@
 #   pretrain_pairs(side, what, role="train")  points, ground-truth fruit or tied predicted fruit
 #                                    ("points" | "fruits" | "tied") of one side of every
 #                                    consecutive pair of the role's members (side 0 = previous).
+#   matcher_pairs(side, table)       the matcher's pairs, "points" or "fruits" of one side: every
+#                                    train pair on ground-truth fruit, and again on tied predicted
+#                                    fruit when pretrain.tied_pairs is on.
 #   pretrain_settings(section)       the --settings of a pretraining step: the config's sections
 #                                    with the pretrain section's epochs / steps.
 
@@ -44,6 +47,13 @@ def pretrain_pairs(side, what, role="train"):
     return [f"results/pretrain/{what}/{m}/{pair[side].name}.parquet"
             for m, r in PRETRAIN_MEMBERS.items() if r == role
             for pair in zip(pretrain_sessions(m)[:-1], pretrain_sessions(m)[1:])]
+
+
+def matcher_pairs(side, table):
+    sources = ["fruits", "tied"] if PRETRAIN["tied_pairs"] else ["fruits"]
+    if table == "points":
+        return pretrain_pairs(side, "points") * len(sources)
+    return [path for what in sources for path in pretrain_pairs(side, what)]
 
 
 def pretrain_settings(*keys):

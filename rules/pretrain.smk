@@ -2,9 +2,9 @@
 # seasons (config `pretrain`, docs/models.md) are written, ingested and labelled under
 # results/pretrain/; the segmenter learns from every train member's sessions and is selected on
 # the tune members', the matcher and the nearest-neighbour threshold learn from every
-# consecutive pair of the train members (the matcher also from the same pairs as the new
-# segmenter sees them: its fruit tied to the ground truth), the classical rules are tuned on
-# the tune members.
+# consecutive pair of the train members (with pretrain.tied_pairs the matcher also from the same
+# pairs as the new segmenter sees them: its fruit tied to the ground truth), the classical rules
+# are tuned on the tune members.
 # The install job copies the four models into models/ beside their model cards; it is the one
 # job that writes outside results/, and models/ are no rule's outputs, so the rest of the
 # workflow reads them without ever planning to retrain them.
@@ -142,11 +142,10 @@ rule pretrain_tie:
 
 use rule train_matcher as pretrain_matcher with:
     input:
-        # Every pair twice: on its ground-truth fruit and on the shipped segmenter's, tied.
-        previous_points=pretrain_pairs(0, "points") * 2,
-        previous_fruits=pretrain_pairs(0, "fruits") + pretrain_pairs(0, "tied"),
-        current_points=pretrain_pairs(1, "points") * 2,
-        current_fruits=pretrain_pairs(1, "fruits") + pretrain_pairs(1, "tied"),
+        previous_points=matcher_pairs(0, "points"),
+        previous_fruits=matcher_pairs(0, "fruits"),
+        current_points=matcher_pairs(1, "points"),
+        current_fruits=matcher_pairs(1, "fruits"),
         code=code_of("commands/reid/train.py"),
     output:
         model="results/pretrain/models/matcher.pt",

@@ -649,23 +649,27 @@ properties:
         type: array
         items: {type: integer, minimum: 100000, maximum: 199999}
         minItems: 1
-        default: [100001, 100002, 100003, 100004, 100005, 100006, 100007, 100008]
+        default: [100001, 100002, 100003, 100004]
       tune_members:
         description: Family seeds of role tune that select checkpoints, bandwidth and thresholds.
         type: array
         items: {type: integer, minimum: 200000, maximum: 299999}
         minItems: 1
-        default: [200001, 200002]
+        default: [200001]
       segment_epochs:
         description: Epochs of the segmenter's training (the preset's other training knobs apply).
         type: integer
         minimum: 1
-        default: 40
+        default: 32
       matcher_steps:
         description: Steps of the matcher's training (the matcher section's other knobs apply).
         type: integer
         minimum: 1
         default: 300
+      tied_pairs:
+        description: "The matcher also learns every train pair as the new segmenter sees it: its fruit tied to ground truth by point IoU above tie_iou (fruitpipe reid tie)."
+        type: boolean
+        default: false
       tie_iou:
         description: "IoU above which the new segmenter's fruit of a train member stands for a ground-truth fruit (the matcher's predicted-fruit pairs)."
         type: number
@@ -810,9 +814,9 @@ $defs:
                 items: {type: number, exclusiveMinimum: 0, maximum: 1}
                 minItems: 2
                 maxItems: 2
-                default: [0.4, 1.0]
-              light_gain: {type: number, minimum: 0, maximum: 1, default: 0.25, description: "Per crop, colours x U(1 - this, 1 + this) (another light)."}
-              light_tint: {type: number, minimum: 0, default: 0.08, description: "Per crop, colours x (1 + N(0, this)) per channel (another white balance)."}
+                default: [1.0, 1.0]
+              light_gain: {type: number, minimum: 0, maximum: 1, default: 0.0, description: "Per crop, colours x U(1 - this, 1 + this) (another light)."}
+              light_tint: {type: number, minimum: 0, default: 0.0, description: "Per crop, colours x (1 + N(0, this)) per channel (another white balance)."}
       infer:
         description: Full-row inference - tiles, stitching and mean shift.
         type: object
