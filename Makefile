@@ -1,5 +1,6 @@
 # Two commands: `make demo` runs the whole pipeline on the embedded synthetic season,
-# `make test` runs the test suite. Both set everything up first (.venv, Debian libraries).
+# `make test` runs the test suite on two workers (pytest-xdist). Both set everything up first
+# (.venv, Debian libraries).
 .PHONY: setup demo test lock
 
 setup:
@@ -10,7 +11,7 @@ demo: setup
 
 test:
 	bash scripts/setup.sh --test
-	PATH="$(CURDIR)/.venv/bin:$$PATH" .venv/bin/python -m pytest -q
+	PATH="$(CURDIR)/.venv/bin:$$PATH" .venv/bin/python -m pytest -q -n 2
 
 # Regenerate environment.lock from a fresh venv holding the top-level requirements.
 lock:

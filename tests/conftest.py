@@ -53,7 +53,8 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 # The same wait happens on a machine where an earlier run left SLURM's client installed and
 # its controller stopped. Outside the SLURM tests (slurm_commands()), `scontrol` is a stand-in
 # on PATH that answers at once that there is no cluster, so the plugin finds no settings.
-NO_SLURM_BIN = Path(tempfile.mkdtemp(prefix="fruitpipe-tests-no-slurm-"))
+NO_SLURM_PREFIX = "fruitpipe-tests-no-slurm-"
+NO_SLURM_BIN = Path(tempfile.mkdtemp(prefix=NO_SLURM_PREFIX))
 (NO_SLURM_BIN / "scontrol").write_text("#!/bin/sh\necho 'scontrol: no cluster in these tests' >&2\nexit 1\n")
 (NO_SLURM_BIN / "scontrol").chmod(0o755)
 atexit.register(shutil.rmtree, NO_SLURM_BIN, ignore_errors=True)
@@ -62,9 +63,15 @@ os.environ["PATH"] = f"{NO_SLURM_BIN}{os.pathsep}{os.environ.get('PATH', '')}"
 
 @contextlib.contextmanager
 def slurm_commands():
-    """The real SLURM commands on PATH, for the tests that run a cluster."""
+    """The real SLURM commands on PATH, for the tests that run a cluster.
+
+    Every stand-in goes, not only this process's: under ``pytest -n`` a worker inherits the
+    PATH of the controller, which put its own stand-in there first.
+    """
     before = os.environ["PATH"]
-    os.environ["PATH"] = os.pathsep.join(p for p in before.split(os.pathsep) if p != str(NO_SLURM_BIN))
+    os.environ["PATH"] = os.pathsep.join(
+        p for p in before.split(os.pathsep) if not Path(p).name.startswith(NO_SLURM_PREFIX)
+    )
     try:
         yield
     finally:
