@@ -119,8 +119,9 @@ segment:
         tile_width: 0.3                 # (m)
         tile_overlap: 0.1               # (m) keeps fruit up to overlap/2 - seam_margin radius whole
         seam_margin: 0.004              # (m)
-        bandwidth: 0.015                # (m) mean shift, before the grid search on val
-        bandwidth_grid: [0.005, 0.0075, 0.01, 0.015, 0.02, 0.03]
+        bandwidth_unit: centre_spread   # bandwidths in the row's centre spread (docs/segmentation.md)
+        bandwidth: 2.5                  # mean shift, before the grid search on val
+        bandwidth_grid: [1.5, 2, 2.5, 3, 3.5, 4, 5]
         min_cluster_points: 10
     paper:
       model:
@@ -145,13 +146,14 @@ segment:
         tile_width: 0.3
         tile_overlap: 0.1
         seam_margin: 0.002
-        bandwidth: 0.01                 # the reference's bandwidth
+        bandwidth_unit: m
+        bandwidth: 0.01                 # (m) the reference's bandwidth
         bandwidth_grid: [0.005, 0.0075, 0.01, 0.015, 0.02, 0.03]
         min_cluster_points: 5           # the reference's MIN_CLUSTER
     tiny:                               # for workflow tests: seconds, not a useful model
       model: {voxel_size: 0.01, channels: [8, 8, 8, 8, 8, 8, 8, 8, 8], offset_channels: [8], offset_hidden: 8}
       train: {epochs: 1, steps_per_epoch: 2, batch_size: 1, lr: 0.002, val_every: 1}
-      infer: {bandwidth_grid: [0.01, 0.02]}
+      infer: {bandwidth_unit: m, bandwidth: 0.015, bandwidth_grid: [0.01, 0.02]}
   classical:                # the baseline: colour/geometry rules + DBSCAN, tuned on val by Optuna
     voxel_size: 0.004       # (m) features and clustering run on voxels
     neighbours: 24          # voxels in a surface-variation neighbourhood

@@ -82,7 +82,13 @@ TINY = {
         "crop_width": 0.3,
         "val_every": 2,
     },
-    "infer": {"tile_width": 0.3, "tile_overlap": 0.1, "bandwidth_grid": [0.01, 0.02]},
+    "infer": {
+        "tile_width": 0.3,
+        "tile_overlap": 0.1,
+        "bandwidth_unit": "m",
+        "bandwidth": 0.015,
+        "bandwidth_grid": [0.01, 0.02],
+    },
 }
 
 
@@ -178,6 +184,17 @@ def test_training_reduces_the_loss_and_checkpoint_round_trips():
     pred = segment_row(net, table.xyz, table.rgb, cfg.infer, bandwidth)
     assert pred.instance.shape == (len(table),) and pred.instance.dtype == np.uint32
     assert pred.confidence.dtype == np.float32 and np.all((pred.confidence >= 0) & (pred.confidence <= 1))
+
+
+def test_a_checkpoint_from_before_the_bandwidth_unit_clusters_in_metres():
+    result = train_segmenter([toy_row()], [], segment_config(TINY))
+    checkpoint = result.checkpoint()
+    assert checkpoint["config"]["infer"].pop("bandwidth_unit") == "m"
+    assert load_segmenter(checkpoint)[1].infer.bandwidth_unit == "m"
+    spread = segment_config({**TINY, "infer": {**TINY["infer"], "bandwidth_unit": "centre_spread"}})
+    assert load_segmenter(train_segmenter([toy_row()], [], spread).checkpoint())[1].infer.bandwidth_unit == (
+        "centre_spread"
+    )
 
 
 def test_load_checkpoint_names_a_missing_or_foreign_file(tmp_path):

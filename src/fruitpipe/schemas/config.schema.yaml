@@ -841,14 +841,20 @@ $defs:
           bandwidth:
             type: number
             exclusiveMinimum: 0
-            description: Mean-shift bandwidth before the grid search on val (m).
-            default: 0.015
+            description: Mean-shift bandwidth before the grid search on val (in bandwidth_unit).
+            default: 2.5
           bandwidth_grid:
-            description: Bandwidths tried on val; the best is stored in the checkpoint (m).
+            description: Bandwidths tried on val; the best is stored in the checkpoint (in bandwidth_unit).
             type: array
             items: {type: number, exclusiveMinimum: 0}
             minItems: 1
-            default: [0.005, 0.0075, 0.01, 0.015, 0.02, 0.03]
+            default: [1.5, 2, 2.5, 3, 3.5, 4, 5]
+          bandwidth_unit:
+            description: >-
+              m, or centre_spread: bandwidths are multiples of the row's centre spread, the scatter
+              of neighbouring fruit points' predicted centres (segment/infer.py).
+            enum: [m, centre_spread]
+            default: centre_spread
           min_cluster_points:
             type: integer
             minimum: 1

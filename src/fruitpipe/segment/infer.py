@@ -2,6 +2,12 @@
 
 Network outputs are kept per tile (:class:`TileOutput`), so that clustering can be re-run
 with other bandwidths without the network (the bandwidth grid of training).
+
+The bandwidth is in metres (the paper's), or (``bandwidth_unit: centre_spread``) a multiple of
+the row's centre spread: how far apart the network puts the centres of neighbouring fruit
+points. Mean shift must bridge that scatter and no more; it differs from row to row with the
+scan's density and noise and the fruit's size (0.006 to 0.0125 m best on held-out seasons,
+docs/models.md), which one bandwidth in metres cannot follow.
 """
 
 from __future__ import annotations
@@ -11,12 +17,16 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+from scipy.spatial import cKDTree
 
 from fruitpipe.geometry.tiles import Tile, make_tiles, row_axis, stitch
 from fruitpipe.segment.data import bbox_middle
 from fruitpipe.segment.meanshift import mean_shift
 from fruitpipe.segment.model import PanopticNet
 from fruitpipe.segment.settings import InferConfig
+
+CENTRE_NEIGHBOURS = 8  # fruit points whose predicted centres a point's is compared with
+MIN_BANDWIDTH = 1e-4  # (m) keeps mean shift defined on a row whose fruit points all agree
 
 
 @dataclass
@@ -26,6 +36,7 @@ class TileOutput:
     tile: Tile
     fruit_prob: np.ndarray  # (n,) float32
     centre: np.ndarray  # (n, 3) predicted fruit centre (point + offset), row frame
+    xyz: np.ndarray  # (n, 3) the points themselves, row frame
 
 
 @dataclass
@@ -34,6 +45,7 @@ class RowPrediction:
 
     instance: np.ndarray  # (N,) uint32
     confidence: np.ndarray  # (N,) float32
+    bandwidth_m: float  # the row's mean-shift bandwidth (m)
     network_seconds: float = 0.0
     clustering_seconds: float = 0.0
 
@@ -52,14 +64,15 @@ def predict_tiles(net: PanopticNet, xyz: np.ndarray, rgb: np.ndarray, tiles: lis
     for tile in tiles:
         pts = xyz[tile.points]
         if len(pts) == 0:
-            outputs.append(TileOutput(tile, np.zeros(0, np.float32), np.zeros((0, 3))))
+            outputs.append(TileOutput(tile, np.zeros(0, np.float32), np.zeros((0, 3)), np.zeros((0, 3))))
             continue
         origin = bbox_middle(pts)
         local = torch.from_numpy((pts - origin).astype(np.float32))
         colour = torch.from_numpy(rgb[tile.points].astype(np.float32) / 255.0)
         logits, offsets = net(local, colour)
         prob = torch.softmax(logits, dim=1)[:, 1].numpy()
-        outputs.append(TileOutput(tile, prob.astype(np.float32), pts + offsets.numpy().astype(np.float64)))
+        centre = pts + offsets.numpy().astype(np.float64)
+        outputs.append(TileOutput(tile, prob.astype(np.float32), centre, pts))
     return outputs
 
 
@@ -77,11 +90,38 @@ def cluster_tile(out: TileOutput, bandwidth: float, min_points: int) -> np.ndarr
     return instance
 
 
+def centre_spread(outputs: list[TileOutput]) -> float:
+    """Median over the row's fruit points of the mean distance between a point's predicted
+    centre and those of its nearest fruit points (m); 0 without two fruit points in a tile.
+
+    Neighbouring surface points nearly always lie on one fruit, so this is the scatter of one
+    fruit's predicted centres, measured without labels on the row at hand."""
+    spreads = []
+    for out in outputs:
+        fruit = out.fruit_prob > 0.5
+        k = min(CENTRE_NEIGHBOURS, int(fruit.sum()) - 1)
+        if k < 1:
+            continue
+        _, near = cKDTree(out.xyz[fruit]).query(out.xyz[fruit], k=k + 1)
+        centre = out.centre[fruit]
+        spreads.append(np.linalg.norm(centre[near[:, 1:]] - centre[:, None], axis=2).mean(axis=1))
+    return float(np.median(np.concatenate(spreads))) if spreads else 0.0
+
+
+def row_bandwidth(outputs: list[TileOutput], bandwidth: float, cfg: InferConfig) -> float:
+    """The mean-shift bandwidth in metres for this row (``bandwidth`` in ``cfg``'s unit)."""
+    if cfg.bandwidth_unit == "m":
+        return bandwidth
+    return max(bandwidth * centre_spread(outputs), MIN_BANDWIDTH)
+
+
 def cluster_and_stitch(
     u: np.ndarray, outputs: list[TileOutput], bandwidth: float, cfg: InferConfig
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Row-wide ``(instance, confidence)`` from cached network outputs."""
-    instances = [cluster_tile(o, bandwidth, cfg.min_cluster_points) for o in outputs]
+    """Row-wide ``(instance, confidence)`` from cached network outputs (``bandwidth`` in the
+    unit of ``cfg``)."""
+    metres = row_bandwidth(outputs, bandwidth, cfg)
+    instances = [cluster_tile(o, metres, cfg.min_cluster_points) for o in outputs]
     return stitch(u, [o.tile for o in outputs], instances, [o.fruit_prob for o in outputs], cfg.seam_margin)
 
 
@@ -94,4 +134,5 @@ def segment_row(
     outputs = predict_tiles(net, xyz, rgb, tiles)
     mid = time.perf_counter()
     instance, confidence = cluster_and_stitch(u, outputs, bandwidth, cfg)
-    return RowPrediction(instance, confidence, mid - start, time.perf_counter() - mid)
+    metres = row_bandwidth(outputs, bandwidth, cfg)
+    return RowPrediction(instance, confidence, metres, mid - start, time.perf_counter() - mid)

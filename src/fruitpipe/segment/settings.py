@@ -49,6 +49,7 @@ class InferConfig:
     seam_margin: float  # an instance this close to a tile's cut edge is left to the neighbour
     bandwidth: float  # mean-shift bandwidth before tuning (training replaces it)
     bandwidth_grid: list[float]
+    bandwidth_unit: str  # "m", or "centre_spread": multiples of the row's (segment/infer.py)
     min_cluster_points: int
 
     def __post_init__(self) -> None:
@@ -123,3 +124,8 @@ def classical_config(values: Mapping[str, Any] | None) -> ClassicalConfig:
 def to_dict(cfg: Any) -> dict[str, Any]:
     """Plain-data form of a settings dataclass (for the checkpoint)."""
     return asdict(cfg)
+
+
+def bandwidth_text(bandwidth: float, unit: str) -> str:
+    """A bandwidth as logs and model cards print it, with its unit."""
+    return f"{bandwidth:.4g} m" if unit == "m" else f"{bandwidth:.4g} × centre spread"

@@ -25,7 +25,7 @@ from fruitpipe.segment.data import sample_batch, scene_from_points
 from fruitpipe.segment.infer import TileOutput, cluster_and_stitch, predict_tiles, row_tiles
 from fruitpipe.segment.loss import segmentation_loss
 from fruitpipe.segment.model import PanopticNet
-from fruitpipe.segment.settings import SegmentConfig, to_dict
+from fruitpipe.segment.settings import SegmentConfig, bandwidth_text, to_dict
 
 FORMAT = "fruitpipe-segmenter/1"  # the checkpoint layout below; loaders refuse any other
 
@@ -186,7 +186,11 @@ def train_segmenter(
             )
         best = max(table, key=lambda r: r["PQ"])
         bandwidth = float(best["bandwidth"])
-        log.info("bandwidth %.4g m chosen on val (fruit PQ %.2f)", bandwidth, best["PQ"])
+        log.info(
+            "bandwidth %s chosen on val (fruit PQ %.2f)",
+            bandwidth_text(bandwidth, cfg.infer.bandwidth_unit),
+            best["PQ"],
+        )
     return TrainResult(
         best_state,
         cfg,
@@ -205,7 +209,10 @@ def load_segmenter(checkpoint: dict) -> tuple[PanopticNet, SegmentConfig, float]
 
     if checkpoint.get("format") != FORMAT:
         raise FruitpipeError(f"format {checkpoint.get('format')!r}, expected {FORMAT!r}")
-    cfg = segment_config(checkpoint["config"], "checkpoint config")
+    config = checkpoint["config"]
+    if "bandwidth_unit" not in config["infer"]:  # written before the unit existed: metres
+        config = {**config, "infer": {**config["infer"], "bandwidth_unit": "m"}}
+    cfg = segment_config(config, "checkpoint config")
     net = PanopticNet(cfg.model)
     net.load_state_dict(checkpoint["state_dict"])
     net.eval()

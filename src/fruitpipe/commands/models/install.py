@@ -51,6 +51,7 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.io.fruits import read_fruits
     from fruitpipe.log import log
     from fruitpipe.modelcard import code_digest, file_digest, git_commit, model_card
+    from fruitpipe.segment.settings import bandwidth_text
 
     settings = json.loads(args.settings)
     pretrain, segment = settings["pretrain"], settings["segment"]
@@ -80,7 +81,11 @@ def run(args: argparse.Namespace) -> int:
             {"seasons": members},
             {"segment": {"preset": segment["preset"], "presets": {segment["preset"]: preset}}},
             [
-                (f"fruit PQ on the tune members, bandwidth {row.bandwidth:g} m", f"{row.PQ:.1f}")
+                (
+                    f"fruit PQ on the tune members, bandwidth "
+                    f"{bandwidth_text(row.bandwidth, preset['infer']['bandwidth_unit'])}",
+                    f"{row.PQ:.1f}",
+                )
                 for row in segmenter_scores.itertuples()
             ],
         ),

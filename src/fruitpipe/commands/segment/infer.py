@@ -46,6 +46,9 @@ def run(args: argparse.Namespace) -> int:
     points = read_points(args.points)
     with timed(f"segmenting {len(points)} points"):
         pred = segment_row(net, points.xyz, points.rgb, infer, bandwidth)
-    log.info("network %.2f s, clustering %.2f s", pred.network_seconds, pred.clustering_seconds)
-    write_predictions(args, points, pred.instance, pred.confidence, {"bandwidth": str(bandwidth)})
+    log.info(
+        "network %.2f s, clustering %.2f s, bandwidth %.4g m", pred.network_seconds,
+        pred.clustering_seconds, pred.bandwidth_m,
+    )  # fmt: skip
+    write_predictions(args, points, pred.instance, pred.confidence, {"bandwidth": f"{pred.bandwidth_m:.6g}"})
     return 0

@@ -32,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.io.atomic import atomic_path
     from fruitpipe.log import log, timed
     from fruitpipe.segment.predictions import labelled_points
-    from fruitpipe.segment.settings import segment_config, select_preset
+    from fruitpipe.segment.settings import bandwidth_text, segment_config, select_preset
     from fruitpipe.segment.train import check_fits, load_checkpoint, train_segmenter
     from fruitpipe.settings import read_settings
     from fruitpipe.torch_setup import configure_torch
@@ -51,19 +51,20 @@ def run(args: argparse.Namespace) -> int:
     val = [labelled_points(p) for p in args.val]
     with timed(f"training on {len(train)} session(s), validating on {len(val)}"):
         result = train_segmenter(train, val, cfg, section["evaluate"]["min_points"], init)
+    unit = result.config.infer.bandwidth_unit
     log.info(
-        "kept epoch %d (val fruit PQ %.2f), bandwidth %.4g m, %.1f s",
+        "kept epoch %d (val fruit PQ %.2f), bandwidth %s, %.1f s",
         result.epoch,
         result.val_fruit_pq,
-        result.bandwidth,
+        bandwidth_text(result.bandwidth, unit),
         result.seconds,
     )
     with atomic_path(args.out) as tmp:
         torch.save(result.checkpoint(), tmp)
     for row in result.bandwidth_table:  # timings go to the log: the table must repeat byte for byte
         log.info(
-            "bandwidth %.4g m: fruit PQ %.2f, clustering %.2f s",
-            row["bandwidth"],
+            "bandwidth %s: fruit PQ %.2f, clustering %.2f s",
+            bandwidth_text(row["bandwidth"], unit),
             row["PQ"],
             row["clustering_seconds"],
         )

@@ -1,0 +1,73 @@
+"""The mean-shift bandwidth in metres or in the row's centre spread (segment/infer.py)."""
+
+import numpy as np
+import pytest
+
+from fruitpipe.geometry.tiles import make_tiles
+from fruitpipe.segment.infer import TileOutput, centre_spread, cluster_and_stitch, row_bandwidth
+from fruitpipe.segment.settings import InferConfig, bandwidth_text
+
+
+def outputs_of(xyz: np.ndarray, centre: np.ndarray, prob: np.ndarray) -> list[TileOutput]:
+    """Network outputs of a short row (one tile), from given points and centres."""
+    tiles = make_tiles(xyz[:, 0], 10.0, 1.0)
+    return [TileOutput(t, prob[t.points], centre[t.points], xyz[t.points]) for t in tiles]
+
+
+def test_centre_spread_on_a_hand_computed_row():
+    # Three fruit points (two neighbours each) and a background point that does not count.
+    xyz = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0], [1.5, 0, 0]])
+    centre = np.array([[0.0, 0, 0], [0, 0.1, 0], [0, 0.3, 0], [9, 9, 9]])
+    prob = np.array([0.9, 0.9, 0.9, 0.1], np.float32)
+    # Mean distance to the other two centres: 0.2, 0.15, 0.25; the median is 0.2.
+    assert centre_spread(outputs_of(xyz, centre, prob)) == pytest.approx(0.2)
+    cfg = InferConfig(bandwidth_unit="centre_spread")
+    assert row_bandwidth(outputs_of(xyz, centre, prob), 3.0, cfg) == pytest.approx(0.6)
+    assert row_bandwidth(outputs_of(xyz, centre, prob), 3.0, InferConfig(bandwidth_unit="m")) == 3.0
+
+
+def test_a_row_without_two_fruit_points_has_no_spread():
+    xyz = np.array([[0.0, 0, 0], [1, 0, 0]])
+    outputs = outputs_of(xyz, xyz, np.array([0.9, 0.2], np.float32))
+    assert centre_spread(outputs) == 0.0
+    assert row_bandwidth(outputs, 2.0, InferConfig(bandwidth_unit="centre_spread")) > 0
+
+
+def fruit_row(scale: float, seed: int = 0):
+    """Fruit along a 1 m row whose predicted centres scatter by 3 % of the fruit spacing."""
+    rng = np.random.default_rng(seed)
+    centres = np.column_stack([np.linspace(0.05, 0.95, 12), np.zeros(12), np.zeros(12)])
+    xyz, centre = [], []
+    for c in centres:
+        v = rng.normal(size=(80, 3))
+        xyz.append(c + 0.02 * v / np.linalg.norm(v, axis=1, keepdims=True))
+        centre.append(c + rng.normal(scale=0.0025, size=(80, 3)))
+    xyz, centre = np.concatenate(xyz) * scale, np.concatenate(centre) * scale
+    return xyz, centre, np.ones(len(xyz), np.float32)
+
+
+def test_a_bandwidth_in_centre_spread_does_not_depend_on_the_scene_scale():
+    cfg = InferConfig(tile_width=0.3, tile_overlap=0.1, seam_margin=0.004, bandwidth_unit="centre_spread")
+    metres = InferConfig(tile_width=0.3, tile_overlap=0.1, seam_margin=0.004, bandwidth_unit="m")
+    found = {}
+    for scale in (1.0, 2.5):
+        xyz, centre, prob = fruit_row(scale)
+        width = cfg.tile_width * scale
+        tiles = make_tiles(xyz[:, 0], width, cfg.tile_overlap * scale)
+        outputs = [TileOutput(t, prob[t.points], centre[t.points], xyz[t.points]) for t in tiles]
+        scaled = InferConfig(**{**vars(cfg), "tile_width": width, "tile_overlap": cfg.tile_overlap * scale,
+                                "seam_margin": cfg.seam_margin * scale})  # fmt: skip
+        fixed = InferConfig(**{**vars(scaled), "bandwidth_unit": metres.bandwidth_unit})
+        found[scale] = (
+            len(np.unique(cluster_and_stitch(xyz[:, 0], outputs, 3.0, scaled)[0])),
+            len(np.unique(cluster_and_stitch(xyz[:, 0], outputs, 0.01, fixed)[0])),
+        )  # every point is fruit: each id is one
+    # Three centre spreads bridge one fruit's scatter at either scale: the 12 fruit.
+    assert found[1.0][0] == found[2.5][0] == 12
+    # A bandwidth of 0.01 m that bridges it at scale 1 splits the fruit at scale 2.5.
+    assert found[1.0][1] == 12 and found[2.5][1] > 12
+
+
+def test_bandwidths_print_with_their_unit():
+    assert bandwidth_text(0.0075, "m") == "0.0075 m"
+    assert bandwidth_text(2.5, "centre_spread") == "2.5 × centre spread"
