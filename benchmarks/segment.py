@@ -24,7 +24,7 @@ import yaml
 from fruitpipe.io.points import read_points
 from fruitpipe.segment.infer import cluster_and_stitch, predict_tiles, row_tiles
 from fruitpipe.segment.meanshift import mean_shift
-from fruitpipe.segment.settings import segment_config, select_preset
+from fruitpipe.segment.settings import bandwidth_text, segment_config, select_preset
 from fruitpipe.segment.train import load_segmenter, train_segmenter
 
 
@@ -61,7 +61,10 @@ def main() -> None:
         clu_s.append(t2 - t1)
         net_cpu.append(c1 - c0)
         clu_cpu.append(c2 - c1)
-    print(f"inference on {args.points}: {n} points, {len(tiles)} tiles, bandwidth {bandwidth:g} m")
+    print(
+        f"inference on {args.points}: {n} points, {len(tiles)} tiles, "
+        f"bandwidth {bandwidth_text(bandwidth, cfg.infer.bandwidth_unit)}"
+    )
     print(
         f"  network    {min(net_s) * per:.3f} s per 100k points wall, {min(net_cpu) * per:.3f} s CPU "
         f"(paper, TITAN RTX GPU: 0.1 s; wall ratio {min(net_s) * per / 0.1:.1f}x)"
