@@ -13,7 +13,7 @@ docs/models.md), which one bandwidth in metres cannot follow.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -133,6 +133,6 @@ def segment_row(
     start = time.perf_counter()
     outputs = predict_tiles(net, xyz, rgb, tiles)
     mid = time.perf_counter()
-    instance, confidence = cluster_and_stitch(u, outputs, bandwidth, cfg)
-    metres = row_bandwidth(outputs, bandwidth, cfg)
+    metres = row_bandwidth(outputs, bandwidth, cfg)  # once: the clustering is given it in metres
+    instance, confidence = cluster_and_stitch(u, outputs, metres, replace(cfg, bandwidth_unit="m"))
     return RowPrediction(instance, confidence, metres, mid - start, time.perf_counter() - mid)
