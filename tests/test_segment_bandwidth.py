@@ -3,9 +3,12 @@
 import numpy as np
 import pytest
 
+from fruitpipe.errors import FruitpipeError
 from fruitpipe.geometry.tiles import make_tiles
 from fruitpipe.segment.infer import TileOutput, centre_spread, cluster_and_stitch, row_bandwidth
-from fruitpipe.segment.settings import InferConfig, bandwidth_text
+from fruitpipe.segment.settings import InferConfig, bandwidth_text, segment_config
+
+METRES = InferConfig(bandwidth_unit="m", bandwidth=0.015, bandwidth_grid=[0.01, 0.02])
 
 
 def outputs_of(xyz: np.ndarray, centre: np.ndarray, prob: np.ndarray) -> list[TileOutput]:
@@ -23,7 +26,7 @@ def test_centre_spread_on_a_hand_computed_row():
     assert centre_spread(outputs_of(xyz, centre, prob)) == pytest.approx(0.2)
     cfg = InferConfig(bandwidth_unit="centre_spread")
     assert row_bandwidth(outputs_of(xyz, centre, prob), 3.0, cfg) == pytest.approx(0.6)
-    assert row_bandwidth(outputs_of(xyz, centre, prob), 3.0, InferConfig(bandwidth_unit="m")) == 3.0
+    assert row_bandwidth(outputs_of(xyz, centre, prob), 0.01, METRES) == 0.01
 
 
 def test_a_row_without_two_fruit_points_has_no_spread():
@@ -48,7 +51,6 @@ def fruit_row(scale: float, seed: int = 0):
 
 def test_a_bandwidth_in_centre_spread_does_not_depend_on_the_scene_scale():
     cfg = InferConfig(tile_width=0.3, tile_overlap=0.1, seam_margin=0.004, bandwidth_unit="centre_spread")
-    metres = InferConfig(tile_width=0.3, tile_overlap=0.1, seam_margin=0.004, bandwidth_unit="m")
     found = {}
     for scale in (1.0, 2.5):
         xyz, centre, prob = fruit_row(scale)
@@ -57,7 +59,9 @@ def test_a_bandwidth_in_centre_spread_does_not_depend_on_the_scene_scale():
         outputs = [TileOutput(t, prob[t.points], centre[t.points], xyz[t.points]) for t in tiles]
         scaled = InferConfig(**{**vars(cfg), "tile_width": width, "tile_overlap": cfg.tile_overlap * scale,
                                 "seam_margin": cfg.seam_margin * scale})  # fmt: skip
-        fixed = InferConfig(**{**vars(scaled), "bandwidth_unit": metres.bandwidth_unit})
+        fixed = InferConfig(
+            **{**vars(scaled), "bandwidth_unit": "m", "bandwidth": 0.01, "bandwidth_grid": [0.01]}
+        )
         found[scale] = (
             len(np.unique(cluster_and_stitch(xyz[:, 0], outputs, 3.0, scaled)[0])),
             len(np.unique(cluster_and_stitch(xyz[:, 0], outputs, 0.01, fixed)[0])),
@@ -71,3 +75,15 @@ def test_a_bandwidth_in_centre_spread_does_not_depend_on_the_scene_scale():
 def test_bandwidths_print_with_their_unit():
     assert bandwidth_text(0.0075, "m") == "0.0075 m"
     assert bandwidth_text(2.5, "centre_spread") == "2.5 × centre spread"
+
+
+@pytest.mark.parametrize(
+    ("infer", "message"),
+    [
+        ({"bandwidth_unit": "m"}, r"bandwidth 2\.5 is not in 0\.0005 m … 0\.2 m \(bandwidth_unit m\)"),
+        ({"bandwidth_grid": [2, 0.01]}, r"bandwidth 0\.01 is not in 0\.2 × centre spread"),
+    ],
+)
+def test_a_bandwidth_in_the_other_unit_is_refused(infer, message):
+    with pytest.raises(FruitpipeError, match=message):
+        segment_config({"infer": infer})

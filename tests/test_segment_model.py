@@ -191,7 +191,8 @@ def test_a_checkpoint_from_before_the_bandwidth_unit_clusters_in_metres():
     checkpoint = result.checkpoint()
     assert checkpoint["config"]["infer"].pop("bandwidth_unit") == "m"
     assert load_segmenter(checkpoint)[1].infer.bandwidth_unit == "m"
-    spread = segment_config({**TINY, "infer": {**TINY["infer"], "bandwidth_unit": "centre_spread"}})
+    in_spreads = {"bandwidth_unit": "centre_spread", "bandwidth": 2.5, "bandwidth_grid": [2, 3]}
+    spread = segment_config({**TINY, "infer": {**TINY["infer"], **in_spreads}})
     assert load_segmenter(train_segmenter([toy_row()], [], spread).checkpoint())[1].infer.bandwidth_unit == (
         "centre_spread"
     )

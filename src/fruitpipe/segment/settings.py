@@ -39,6 +39,10 @@ class SegmenterTraining:
     augment: SegmenterAugmentation = field(default_factory=SegmenterAugmentation)
 
 
+# Plausible mean-shift bandwidths per unit: a fruit's size in metres, a few centre spreads.
+BANDWIDTH_RANGE = {"m": (0.0005, 0.2), "centre_spread": (0.2, 50.0)}
+
+
 @dataclass
 @from_schema(lambda: preset_defaults("infer"))
 class InferConfig:
@@ -60,6 +64,16 @@ class InferConfig:
             )
         if self.seam_margin * 2 >= self.tile_overlap and self.tile_overlap > 0:
             raise FruitpipeError("segment infer: seam_margin must be under half the tile_overlap")
+        # The cpu preset's values are centre spreads (about 1-5), the paper's metres (about
+        # 0.01): switching the unit without the values would cluster whole rows or single points.
+        low, high = BANDWIDTH_RANGE[self.bandwidth_unit]
+        for value in (self.bandwidth, *self.bandwidth_grid):
+            if not low <= value <= high:
+                raise FruitpipeError(
+                    f"segment infer: bandwidth {value:g} is not in {bandwidth_text(low, self.bandwidth_unit)}"
+                    f" … {bandwidth_text(high, self.bandwidth_unit)} (bandwidth_unit {self.bandwidth_unit}):"
+                    " set bandwidth and bandwidth_grid in that unit"
+                )
 
 
 @dataclass
