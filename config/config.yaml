@@ -119,9 +119,9 @@ segment:
         tile_width: 0.3                 # (m)
         tile_overlap: 0.1               # (m) keeps fruit up to overlap/2 - seam_margin radius whole
         seam_margin: 0.004              # (m)
-        bandwidth_unit: centre_spread   # bandwidths in the row's centre spread (docs/segmentation.md)
-        bandwidth: 2.5                  # mean shift, before the grid search on val
-        bandwidth_grid: [1.5, 2, 2.5, 3, 3.5, 4, 5]
+        bandwidth_unit: centre_extent   # bandwidths in the row's centre extent (docs/segmentation.md)
+        bandwidth: 1.5                  # mean shift, before the grid search on val
+        bandwidth_grid: [1, 1.25, 1.5, 1.75, 2, 2.5]
         min_cluster_points: 10
     paper:
       model:

@@ -842,19 +842,20 @@ $defs:
             type: number
             exclusiveMinimum: 0
             description: Mean-shift bandwidth before the grid search on val (in bandwidth_unit).
-            default: 2.5
+            default: 1.5
           bandwidth_grid:
             description: Bandwidths tried on val; the best is stored in the checkpoint (in bandwidth_unit).
             type: array
             items: {type: number, exclusiveMinimum: 0}
             minItems: 1
-            default: [1.5, 2, 2.5, 3, 3.5, 4, 5]
+            default: [1, 1.25, 1.5, 1.75, 2, 2.5]
           bandwidth_unit:
             description: >-
-              m, or centre_spread: bandwidths are multiples of the row's centre spread, the scatter
-              of neighbouring fruit points' predicted centres (segment/infer.py).
-            enum: [m, centre_spread]
-            default: centre_spread
+              m, or multiples of a scale measured on each row: centre_spread, the scatter of
+              neighbouring fruit points' predicted centres; centre_extent, the scatter of one
+              fruit's predicted centres about their mode (segment/infer.py).
+            enum: [m, centre_spread, centre_extent]
+            default: centre_extent
           min_cluster_points:
             type: integer
             minimum: 1

@@ -3,11 +3,14 @@
 Network outputs are kept per tile (:class:`TileOutput`), so that clustering can be re-run
 with other bandwidths without the network (the bandwidth grid of training).
 
-The bandwidth is in metres (the paper's), or (``bandwidth_unit: centre_spread``) a multiple of
-the row's centre spread: how far apart the network puts the centres of neighbouring fruit
-points. Mean shift must bridge that scatter and no more; it differs from row to row with the
-scan's density and noise and the fruit's size (0.006 to 0.0125 m best on held-out seasons,
-docs/models.md), which one bandwidth in metres cannot follow.
+The bandwidth is in metres (the paper's), or a multiple of a scale measured on the row at hand
+without labels: ``centre_spread``, how far apart the network puts the centres of neighbouring
+fruit points, or ``centre_extent``, how far one fruit's predicted centres lie from their mode
+once clustered at a few spreads. Mean shift must bridge one fruit's scatter and no more; it
+differs from row to row with the scan's density and noise and the fruit's size (0.006 to
+0.0125 m best on held-out seasons, docs/models.md), which one bandwidth in metres cannot
+follow. The spread sees only a point's neighbours, so it misses the scatter across a large
+fruit; the extent sees whole fruit.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from fruitpipe.segment.settings import InferConfig
 
 CENTRE_NEIGHBOURS = 8  # fruit points whose predicted centres a point's is compared with
 MIN_BANDWIDTH = 1e-4  # (m) keeps mean shift defined on a row whose fruit points all agree
+FIRST_PASS_SPREADS = 2.5  # the clustering whose fruit the centre extent is measured on
 
 
 @dataclass
@@ -108,19 +112,56 @@ def centre_spread(outputs: list[TileOutput]) -> float:
     return float(np.median(np.concatenate(spreads))) if spreads else 0.0
 
 
-def row_bandwidth(outputs: list[TileOutput], bandwidth: float, cfg: InferConfig) -> float:
-    """The mean-shift bandwidth in metres for this row (``bandwidth`` in ``cfg``'s unit)."""
+def centre_extent(outputs: list[TileOutput], min_points: int) -> float:
+    """Median over the row's fruit of the root mean square distance of a fruit's predicted
+    centres to their mode (m); the fruit are mean-shift clusters of at least ``min_points``
+    points at ``FIRST_PASS_SPREADS`` centre spreads. The centre spread without such a fruit."""
+    spread = centre_spread(outputs)
+    first = max(FIRST_PASS_SPREADS * spread, MIN_BANDWIDTH)
+    extents = []
+    for out in outputs:
+        centre = out.centre[out.fruit_prob > 0.5]
+        if len(centre) == 0:
+            continue
+        labels, modes = mean_shift(centre, first)
+        size = np.bincount(labels, minlength=len(modes))
+        square = np.bincount(labels, ((centre - modes[labels]) ** 2).sum(axis=1), minlength=len(modes))
+        fruit = size >= min_points
+        extents.append(np.sqrt(square[fruit] / size[fruit]))
+    extents = np.concatenate(extents) if extents else np.zeros(0)
+    return float(np.median(extents)) if len(extents) else spread
+
+
+def unit_metres(outputs: list[TileOutput], cfg: InferConfig) -> float:
+    """Metres per unit of ``cfg.bandwidth_unit`` on this row."""
+    if cfg.bandwidth_unit == "m":
+        return 1.0
+    if cfg.bandwidth_unit == "centre_spread":
+        return centre_spread(outputs)
+    return centre_extent(outputs, cfg.min_cluster_points)
+
+
+def row_bandwidth(
+    outputs: list[TileOutput], bandwidth: float, cfg: InferConfig, metres_per_unit: float | None = None
+) -> float:
+    """The mean-shift bandwidth in metres for this row (``bandwidth`` in ``cfg``'s unit; pass
+    ``metres_per_unit`` when it is known, to spare measuring the row again)."""
     if cfg.bandwidth_unit == "m":
         return bandwidth
-    return max(bandwidth * centre_spread(outputs), MIN_BANDWIDTH)
+    scale = unit_metres(outputs, cfg) if metres_per_unit is None else metres_per_unit
+    return max(bandwidth * scale, MIN_BANDWIDTH)
 
 
 def cluster_and_stitch(
-    u: np.ndarray, outputs: list[TileOutput], bandwidth: float, cfg: InferConfig
+    u: np.ndarray,
+    outputs: list[TileOutput],
+    bandwidth: float,
+    cfg: InferConfig,
+    metres_per_unit: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Row-wide ``(instance, confidence)`` from cached network outputs (``bandwidth`` in the
     unit of ``cfg``)."""
-    metres = row_bandwidth(outputs, bandwidth, cfg)
+    metres = row_bandwidth(outputs, bandwidth, cfg, metres_per_unit)
     instances = [cluster_tile(o, metres, cfg.min_cluster_points) for o in outputs]
     return stitch(u, [o.tile for o in outputs], instances, [o.fruit_prob for o in outputs], cfg.seam_margin)
 

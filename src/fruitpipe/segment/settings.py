@@ -39,8 +39,9 @@ class SegmenterTraining:
     augment: SegmenterAugmentation = field(default_factory=SegmenterAugmentation)
 
 
-# Plausible mean-shift bandwidths per unit: a fruit's size in metres, a few centre spreads.
-BANDWIDTH_RANGE = {"m": (0.0005, 0.2), "centre_spread": (0.2, 50.0)}
+# Plausible mean-shift bandwidths per unit: a fruit's size in metres, a few centre spreads or
+# extents.
+BANDWIDTH_RANGE = {"m": (0.0005, 0.2), "centre_spread": (0.2, 50.0), "centre_extent": (0.2, 20.0)}
 
 
 @dataclass
@@ -53,7 +54,7 @@ class InferConfig:
     seam_margin: float  # an instance this close to a tile's cut edge is left to the neighbour
     bandwidth: float  # mean-shift bandwidth before tuning (training replaces it)
     bandwidth_grid: list[float]
-    bandwidth_unit: str  # "m", or "centre_spread": multiples of the row's (segment/infer.py)
+    bandwidth_unit: str  # "m", "centre_spread" or "centre_extent" (multiples of the row's; segment/infer.py)
     min_cluster_points: int
 
     def __post_init__(self) -> None:
@@ -64,7 +65,7 @@ class InferConfig:
             )
         if self.seam_margin * 2 >= self.tile_overlap and self.tile_overlap > 0:
             raise FruitpipeError("segment infer: seam_margin must be under half the tile_overlap")
-        # The cpu preset's values are centre spreads (about 1-5), the paper's metres (about
+        # The cpu preset's values are centre extents (about 1-2.5), the paper's metres (about
         # 0.01): switching the unit without the values would cluster whole rows or single points.
         low, high = BANDWIDTH_RANGE[self.bandwidth_unit]
         for value in (self.bandwidth, *self.bandwidth_grid):
@@ -142,4 +143,4 @@ def to_dict(cfg: Any) -> dict[str, Any]:
 
 def bandwidth_text(bandwidth: float, unit: str) -> str:
     """A bandwidth as logs and model cards print it, with its unit."""
-    return f"{bandwidth:.4g} m" if unit == "m" else f"{bandwidth:.4g} × centre spread"
+    return f"{bandwidth:.4g} m" if unit == "m" else f"{bandwidth:.4g} × {unit.replace('_', ' ')}"

@@ -22,7 +22,7 @@ from fruitpipe.io.points import PointTable
 from fruitpipe.log import log, progress
 from fruitpipe.metrics.panoptic import PanopticEvaluator
 from fruitpipe.segment.data import sample_batch, scene_from_points
-from fruitpipe.segment.infer import TileOutput, cluster_and_stitch, predict_tiles, row_tiles
+from fruitpipe.segment.infer import TileOutput, cluster_and_stitch, predict_tiles, row_tiles, unit_metres
 from fruitpipe.segment.loss import segmentation_loss
 from fruitpipe.segment.model import PanopticNet
 from fruitpipe.segment.settings import SegmentConfig, bandwidth_text, to_dict
@@ -78,13 +78,14 @@ def _val_rows(tables: list[PointTable], cfg: SegmentConfig) -> list[_ValRow]:
 def _score(
     rows: list[_ValRow],
     outputs: list[list[TileOutput]],
+    scales: list[float],
     bandwidth: float,
     cfg: SegmentConfig,
     min_points: int,
 ) -> PanopticEvaluator:
     ev = PanopticEvaluator(min_points=min_points)
-    for row, out in zip(rows, outputs):
-        instance, _ = cluster_and_stitch(row.u, out, bandwidth, cfg.infer)
+    for row, out, scale in zip(rows, outputs, scales):
+        instance, _ = cluster_and_stitch(row.u, out, bandwidth, cfg.infer, scale)
         ev.add(row.gt, instance)
     return ev
 
@@ -100,7 +101,8 @@ def _val_pq(
     the shipped weights lost to epochs that then did worse on the row's other weeks.
     """
     bandwidths = cfg.infer.bandwidth_grid if over_grid else [cfg.infer.bandwidth]
-    return max(_score(rows, outputs, bw, cfg, min_points).scores()["fruit"].pq for bw in bandwidths)
+    scales = [unit_metres(out, cfg.infer) for out in outputs]
+    return max(_score(rows, outputs, scales, bw, cfg, min_points).scores()["fruit"].pq for bw in bandwidths)
 
 
 def train_segmenter(
@@ -170,9 +172,10 @@ def train_segmenter(
     bandwidth, table = cfg.infer.bandwidth, []
     if val_rows:
         outputs = [predict_tiles(net, r.xyz, r.rgb, r.tiles) for r in val_rows]
+        scales = [unit_metres(out, cfg.infer) for out in outputs]
         for bw in cfg.infer.bandwidth_grid:
             t0 = time.perf_counter()
-            scores = _score(val_rows, outputs, bw, cfg, min_points).scores()
+            scores = _score(val_rows, outputs, scales, bw, cfg, min_points).scores()
             seconds = time.perf_counter() - t0
             table.append(
                 {
