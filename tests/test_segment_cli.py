@@ -229,3 +229,48 @@ def test_config_presets_build_and_paper_preset_is_the_reference():
     assert (paper.train.loss.ce, paper.train.loss.lovasz, paper.train.loss.offset) == (2.0, 10.0, 10.0)
     assert built["cpu"].train.augment.scale == (0.97, 1.03)
     classical_config(section["classical"])
+
+
+def test_bandwidth_is_chosen_anew_in_another_unit_with_the_weights_kept(rows, capsys):
+    from fruitpipe.metrics.panoptic import PanopticEvaluator
+    from fruitpipe.segment.infer import cluster_and_stitch, predict_tiles, row_tiles
+    from fruitpipe.segment.predictions import labelled_points
+    from fruitpipe.segment.train import load_checkpoint
+
+    folder, p = rows
+    preset = {**TINY, "train": {**TINY["train"], "epochs": 2, "steps_per_epoch": 2, "val_every": 1}}
+    settings = json.dumps({"segment": {"preset": "test", "presets": {"test": preset}}})
+    metres, table = folder / "in_metres.pt", folder / "in_metres.csv"
+    train = ["segment", "train", "--train", str(p["train"]), "--val", str(p["val"]), "--settings", settings]
+    assert main([*train, "--out", str(metres), "--bandwidth-table", str(table)]) == 0
+    grid = [1.0, 1.5, 2.5]
+    extents = {**preset, "infer": {**preset["infer"], "bandwidth_unit": "centre_extent", "bandwidth": 1.5,
+                                   "bandwidth_grid": grid}}  # fmt: skip
+    settings = json.dumps({"segment": {"preset": "test", "presets": {"test": extents}}})
+    out, table = folder / "in_extents.pt", folder / "in_extents.csv"
+    args = ["segment", "bandwidth", "--model", str(metres), "--val", str(p["val"]), "--settings", settings]
+    assert main([*args, "--out", str(out), "--bandwidth-table", str(table)]) == 0
+    before, after = torch.load(metres, weights_only=True), torch.load(out, weights_only=True)
+    assert before["state_dict"].keys() == after["state_dict"].keys()
+    assert all(torch.equal(before["state_dict"][k], after["state_dict"][k]) for k in before["state_dict"])
+    assert after["config"]["infer"]["bandwidth_unit"] == "centre_extent"
+    assert after["config"]["model"] == before["config"]["model"]
+    scores = pd.read_csv(table)
+    assert list(scores["bandwidth"]) == grid
+    assert after["bandwidth"] == scores["bandwidth"][scores["PQ"].idxmax()]
+    # The table's PQ is what the network clustered at that many extents scores on val.
+    net, cfg, _ = load_checkpoint(str(out))
+    val = labelled_points(p["val"])
+    u, tiles = row_tiles(val.xyz, cfg.infer)
+    outputs = predict_tiles(net, val.xyz, val.rgb, tiles)
+    for bandwidth, pq in zip(scores["bandwidth"], scores["PQ"]):
+        ev = PanopticEvaluator(min_points=20)
+        ev.add(val.instance, cluster_and_stitch(u, outputs, bandwidth, cfg.infer)[0])
+        assert 100 * ev.scores()["fruit"].pq == pytest.approx(pq, abs=1e-4)
+    # Not a checkpoint: one line naming the file, nothing written.
+    capsys.readouterr()
+    never = folder / "never.pt"
+    bad = ["segment", "bandwidth", "--model", str(p["val"]), "--val", str(p["val"]), "--settings", settings]
+    assert main([*bad, "--out", str(never), "--bandwidth-table", str(folder / "never.csv")]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(p["val"]) in err[0] and not never.exists()

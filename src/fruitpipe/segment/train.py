@@ -169,31 +169,9 @@ def train_segmenter(
     if best_epoch < 0:  # no validation session: keep the last weights
         best_state, best_epoch = copy.deepcopy(net.state_dict()), tc.epochs
     net.load_state_dict(best_state)
-    bandwidth, table = cfg.infer.bandwidth, []
-    if val_rows:
-        outputs = [predict_tiles(net, r.xyz, r.rgb, r.tiles) for r in val_rows]
-        scales = [unit_metres(out, cfg.infer) for out in outputs]
-        for bw in cfg.infer.bandwidth_grid:
-            t0 = time.perf_counter()
-            scores = _score(val_rows, outputs, scales, bw, cfg, min_points).scores()
-            seconds = time.perf_counter() - t0
-            table.append(
-                {
-                    "bandwidth": bw,
-                    "PQ": 100 * scores["fruit"].pq,
-                    "SQ": 100 * scores["fruit"].sq,
-                    "RQ": 100 * scores["fruit"].rq,
-                    "PQ_average": 100 * scores["average"].pq,
-                    "clustering_seconds": seconds,
-                }
-            )
-        best = max(table, key=lambda r: r["PQ"])
-        bandwidth = float(best["bandwidth"])
-        log.info(
-            "bandwidth %s chosen on val (fruit PQ %.2f)",
-            bandwidth_text(bandwidth, cfg.infer.bandwidth_unit),
-            best["PQ"],
-        )
+    bandwidth, table = (
+        select_bandwidth(net, val_rows, cfg, min_points) if val_rows else (cfg.infer.bandwidth, [])
+    )
     return TrainResult(
         best_state,
         cfg,
@@ -204,6 +182,56 @@ def train_segmenter(
         table,
         time.perf_counter() - start,
     )
+
+
+def select_bandwidth(
+    net: PanopticNet, val_rows: list[_ValRow], cfg: SegmentConfig, min_points: int
+) -> tuple[float, list[dict]]:
+    """The bandwidth of ``cfg.infer.bandwidth_grid`` with the best val fruit PQ, and the grid's
+    table (fruit PQ, SQ, RQ, average PQ and clustering time per bandwidth)."""
+    outputs = [predict_tiles(net, r.xyz, r.rgb, r.tiles) for r in val_rows]
+    scales = [unit_metres(out, cfg.infer) for out in outputs]
+    table = []
+    for bw in cfg.infer.bandwidth_grid:
+        t0 = time.perf_counter()
+        scores = _score(val_rows, outputs, scales, bw, cfg, min_points).scores()
+        table.append(
+            {
+                "bandwidth": bw,
+                "PQ": 100 * scores["fruit"].pq,
+                "SQ": 100 * scores["fruit"].sq,
+                "RQ": 100 * scores["fruit"].rq,
+                "PQ_average": 100 * scores["average"].pq,
+                "clustering_seconds": time.perf_counter() - t0,
+            }
+        )
+    best = max(table, key=lambda r: r["PQ"])
+    log.info(
+        "bandwidth %s chosen on val (fruit PQ %.2f)",
+        bandwidth_text(best["bandwidth"], cfg.infer.bandwidth_unit),
+        best["PQ"],
+    )
+    return float(best["bandwidth"]), table
+
+
+def reselect_bandwidth(
+    checkpoint: dict, val: list[PointTable], infer: dict, min_points: int = 20
+) -> tuple[dict, list[dict]]:
+    """The checkpoint with its weights unchanged and its bandwidth chosen anew on ``val`` in the
+    unit and grid of ``infer`` (a preset's ``infer`` block): a trained network adopts a new unit
+    without training. Returns the new checkpoint and the grid's table."""
+    from fruitpipe.segment.settings import segment_config
+
+    net, cfg, _ = load_segmenter(checkpoint)
+    config = to_dict(cfg)
+    config["infer"] = {
+        **config["infer"],
+        **{k: infer[k] for k in ("bandwidth_unit", "bandwidth", "bandwidth_grid")},
+    }
+    cfg = segment_config(config, "segment infer")
+    bandwidth, table = select_bandwidth(net, _val_rows(val, cfg), cfg, min_points)
+    return {**checkpoint, "format": FORMAT, "config": to_dict(cfg), "bandwidth": bandwidth,
+            "bandwidth_table": table}, table  # fmt: skip
 
 
 def load_segmenter(checkpoint: dict) -> tuple[PanopticNet, SegmentConfig, float]:
