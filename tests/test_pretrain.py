@@ -4,11 +4,12 @@ tiny preset (one train and one tune member, a few training steps) into a folder 
 
 from __future__ import annotations
 
+import hashlib
 import json
 
 import pytest
 import torch
-from conftest import planned_jobs, run_snakemake, write_config
+from conftest import REPO, planned_jobs, run_snakemake, write_config
 
 from fruitpipe.matcher.model import load_model
 from fruitpipe.segment.train import load_checkpoint
@@ -16,6 +17,14 @@ from fruitpipe.synth.family import draw_params
 from fruitpipe.synth.params import planned_sessions
 
 MODELS = ["segmenter.pt", "classical.json", "matcher.pt", "nn_threshold.json"]
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_every_shipped_model_card_names_its_file_as_it_is(name):
+    shipped = REPO / "models" / name
+    card = shipped.with_suffix(".md").read_text()
+    assert f"| sha256 | `{hashlib.sha256(shipped.read_bytes()).hexdigest()}` |" in card
+    assert f"| file | `{name}`, {shipped.stat().st_size:,} bytes |" in card
 
 
 def tiny_pretrain(out_dir) -> dict:

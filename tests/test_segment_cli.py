@@ -250,6 +250,10 @@ def test_bandwidth_is_chosen_anew_in_another_unit_with_the_weights_kept(rows, ca
     out, table = folder / "in_extents.pt", folder / "in_extents.csv"
     args = ["segment", "bandwidth", "--model", str(metres), "--val", str(p["val"]), "--settings", settings]
     assert main([*args, "--out", str(out), "--bandwidth-table", str(table)]) == 0
+    again = folder / "again" / "in_extents.pt"
+    again.parent.mkdir()
+    assert main([*args, "--out", str(again), "--bandwidth-table", str(folder / "again.csv")]) == 0
+    assert again.read_bytes() == out.read_bytes()  # the same checkpoint is the same file
     before, after = torch.load(metres, weights_only=True), torch.load(out, weights_only=True)
     assert before["state_dict"].keys() == after["state_dict"].keys()
     assert all(torch.equal(before["state_dict"][k], after["state_dict"][k]) for k in before["state_dict"])

@@ -25,3 +25,22 @@ def configure_torch(threads: int) -> None:
     os.environ.setdefault("TORCHINDUCTOR_DETERMINISTIC", "1")
     torch.set_num_threads(threads)
     torch._C._set_deterministic_algorithms(True, warn_only=False)
+
+
+def save_torch(obj: object, path: str | os.PathLike) -> None:
+    """``torch.save`` that writes the same bytes for the same object, whatever the path.
+
+    ``torch.save`` to a file names the zip's folder after the file, and the atomic write's
+    file has a random temporary name: equal checkpoints then differed in those bytes and in
+    their sha256. Saved through a buffer, the folder is always ``archive``.
+    """
+    import io
+
+    import torch
+
+    from fruitpipe.io.atomic import atomic_path
+
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(buffer.getvalue())

@@ -13,10 +13,10 @@ import torch
 from torch import nn
 
 from fruitpipe.errors import input_error
-from fruitpipe.io.atomic import atomic_path
 from fruitpipe.matcher.encoder import DEFAULT_CHANNELS, FruitEncoder
 from fruitpipe.matcher.network import AttentionMatcher
 from fruitpipe.matcher.settings import NetworkConfig, SupportConfig
+from fruitpipe.torch_setup import save_torch
 
 FORMAT = "fruitpipe-matcher-3"
 
@@ -48,8 +48,7 @@ def save_model(path: str | Path, model: ReidModel, info: dict) -> None:
         "state_dict": model.state_dict(),
         "info": info,
     }
-    with atomic_path(path) as tmp:
-        torch.save(payload, tmp)
+    save_torch(payload, path)
 
 
 def load_model(path: str | Path) -> tuple[ReidModel, dict]:

@@ -219,7 +219,8 @@ def reselect_bandwidth(
 ) -> tuple[dict, list[dict]]:
     """The checkpoint with its weights unchanged and its bandwidth chosen anew on ``val`` in the
     unit and grid of ``infer`` (a preset's ``infer`` block): a trained network adopts a new unit
-    without training. Returns the new checkpoint and the grid's table."""
+    without training. Returns the new checkpoint (the same for the same inputs, byte for byte
+    once saved: its table leaves out the clustering times) and the grid's table."""
     from fruitpipe.segment.settings import segment_config
 
     net, cfg, _ = load_segmenter(checkpoint)
@@ -230,8 +231,9 @@ def reselect_bandwidth(
     }
     cfg = segment_config(config, "segment infer")
     bandwidth, table = select_bandwidth(net, _val_rows(val, cfg), cfg, min_points)
+    untimed = [{k: v for k, v in row.items() if k != "clustering_seconds"} for row in table]
     return {**checkpoint, "format": FORMAT, "config": to_dict(cfg), "bandwidth": bandwidth,
-            "bandwidth_table": table}, table  # fmt: skip
+            "bandwidth_table": untimed}, table  # fmt: skip
 
 
 def load_segmenter(checkpoint: dict) -> tuple[PanopticNet, SegmentConfig, float]:

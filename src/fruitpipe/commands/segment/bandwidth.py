@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.segment.settings import bandwidth_text, select_preset
     from fruitpipe.segment.train import check_fits, load_checkpoint, reselect_bandwidth
     from fruitpipe.settings import read_settings
-    from fruitpipe.torch_setup import configure_torch
+    from fruitpipe.torch_setup import configure_torch, save_torch
 
     configure_torch(args.threads)
     section = read_settings(args.settings, "segment bandwidth")["segment"]
@@ -52,8 +52,7 @@ def run(args: argparse.Namespace) -> int:
         bandwidth_text(chosen["bandwidth"], unit),
         bandwidth_text(before, cfg.infer.bandwidth_unit),
     )
-    with atomic_path(args.out) as tmp:
-        torch.save(chosen, tmp)
+    save_torch(chosen, args.out)
     with atomic_path(args.bandwidth_table) as tmp:
         pd.DataFrame(table, columns=["bandwidth", "PQ", "SQ", "RQ", "PQ_average"]).to_csv(
             tmp, index=False, float_format="%.6g"

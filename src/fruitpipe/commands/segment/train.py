@@ -27,7 +27,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import pandas as pd
-    import torch
 
     from fruitpipe.io.atomic import atomic_path
     from fruitpipe.log import log, timed
@@ -35,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.segment.settings import bandwidth_text, segment_config, select_preset
     from fruitpipe.segment.train import check_fits, load_checkpoint, train_segmenter
     from fruitpipe.settings import read_settings
-    from fruitpipe.torch_setup import configure_torch
+    from fruitpipe.torch_setup import configure_torch, save_torch
 
     section = read_settings(args.settings, "segment train")["segment"]
     name, preset = select_preset(section)
@@ -59,8 +58,7 @@ def run(args: argparse.Namespace) -> int:
         bandwidth_text(result.bandwidth, unit),
         result.seconds,
     )
-    with atomic_path(args.out) as tmp:
-        torch.save(result.checkpoint(), tmp)
+    save_torch(result.checkpoint(), args.out)
     for row in result.bandwidth_table:  # timings go to the log: the table must repeat byte for byte
         log.info(
             "bandwidth %s: fruit PQ %.2f, clustering %.2f s",
