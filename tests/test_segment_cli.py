@@ -271,6 +271,12 @@ def test_bandwidth_is_chosen_anew_in_another_unit_with_the_weights_kept(rows, ca
         ev = PanopticEvaluator(min_points=20)
         ev.add(val.instance, cluster_and_stitch(u, outputs, bandwidth, cfg.infer)[0])
         assert 100 * ev.scores()["fruit"].pq == pytest.approx(pq, abs=1e-4)
+    # The workflow's inference clusters with it, and reports the row's bandwidth in metres.
+    infer = ["segment", "infer", "--model", str(out), "--points", str(p["test"]), "--settings", settings]
+    instances, fruits = folder / "extent_instances.parquet", folder / "extent_fruits.parquet"
+    outputs = ["--name", "minkpanoptic", "--out-instances", str(instances), "--out-fruits", str(fruits)]
+    assert main([*infer, *outputs]) == 0
+    assert read_instances(instances)[0].max() > 0
     # Not a checkpoint: one line naming the file, nothing written.
     capsys.readouterr()
     never = folder / "never.pt"

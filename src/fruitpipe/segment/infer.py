@@ -16,7 +16,7 @@ fruit; the extent sees whole fruit.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -174,6 +174,7 @@ def segment_row(
     start = time.perf_counter()
     outputs = predict_tiles(net, xyz, rgb, tiles)
     mid = time.perf_counter()
-    metres = row_bandwidth(outputs, bandwidth, cfg)  # once: the clustering is given it in metres
-    instance, confidence = cluster_and_stitch(u, outputs, metres, replace(cfg, bandwidth_unit="m"))
+    scale = unit_metres(outputs, cfg)  # measured once, for the clustering and the report
+    instance, confidence = cluster_and_stitch(u, outputs, bandwidth, cfg, scale)
+    metres = row_bandwidth(outputs, bandwidth, cfg, scale)
     return RowPrediction(instance, confidence, metres, mid - start, time.perf_counter() - mid)
