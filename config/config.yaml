@@ -49,6 +49,7 @@ matcher:
     summary_prior: true   # fused score: - sum_k w_k min((change_k - mu_k)^2, cap_k), fitted on the training pair
     summary_centre: pair  # mu: pair = each pair's own confident mutual nearest neighbours | training
     summary_centre_min_pairs: 8  # fewer confident pairs than this: the training mu
+    assignment: optimal   # one-to-one choice: optimal (largest product of probabilities) | greedy (the paper's)
   train:
     steps: 200            # AdamW steps (the CPU preset: minutes on 2 cores)
     lr: 0.0003
@@ -191,6 +192,7 @@ models:
   nn: auto                # the nearest-neighbour threshold (labelled train/val pairs)
   finetune:               # training length of a stage that fine-tunes (from scratch: the presets')
     segment_epochs: 4     # the segmenter's epochs (the segment preset's other knobs apply)
+    segment_lr: 0.0005    # the segmenter's lr0 (from scratch: the preset's train.lr, 0.005)
     matcher_steps: 60     # the matcher's steps (the matcher section's other knobs apply)
 
 # `snakemake --cores 2 pretrain` (docs/models.md): the shipped models under models/, trained

@@ -92,19 +92,25 @@ def init_args(stage):
 
 
 def training_settings(stage, *keys):
-    """step_settings(*keys); a fine-tuning stage trains for models.finetune's length instead."""
+    """step_settings(*keys); a fine-tuning stage trains for models.finetune's length (and the
+    segmenter at its lr) instead."""
     if MODEL_CHOICE[stage] != "finetune":
         return step_settings(*keys)
     budget = config["models"]["finetune"]
-    return with_training_length(step_settings(*keys), budget["segment_epochs"], budget["matcher_steps"])
+    return with_training_length(
+        step_settings(*keys), budget["segment_epochs"], budget["matcher_steps"], budget["segment_lr"]
+    )
 
 
-def with_training_length(settings_json, segment_epochs, matcher_steps):
-    """``--settings`` JSON with the segmenter's epochs (every preset) and the matcher's steps set."""
+def with_training_length(settings_json, segment_epochs, matcher_steps, segment_lr=None):
+    """``--settings`` JSON with the segmenter's epochs (every preset) and the matcher's steps set;
+    with ``segment_lr``, the segmenter's lr0 too (fine-tuning)."""
     settings = json.loads(settings_json)
     if "segment" in settings and "presets" in settings["segment"]:
         for preset in settings["segment"]["presets"].values():
             preset["train"]["epochs"] = segment_epochs
+            if segment_lr is not None:
+                preset["train"]["lr"] = segment_lr
     if "matcher" in settings:
         settings["matcher"]["train"]["steps"] = matcher_steps
     return json.dumps(settings, sort_keys=True)

@@ -5,7 +5,14 @@ import itertools
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from fruitpipe.assign import NO_MATCH, greedy_assign, greedy_pairs, hungarian_assign, hungarian_pairs
+from fruitpipe.assign import (
+    NO_MATCH,
+    greedy_assign,
+    greedy_pairs,
+    hungarian_assign,
+    hungarian_pairs,
+    optimal_assign,
+)
 
 
 def test_greedy_assign_by_hand():
@@ -98,3 +105,51 @@ def test_hungarian_without_gate_equals_scipy():
 
 def test_hungarian_pairs_empty():
     np.testing.assert_array_equal(hungarian_pairs([], [], [], 2, 3), [NO_MATCH, NO_MATCH])
+
+
+def test_optimal_assign_does_not_let_a_new_fruit_take_an_old_one():
+    probs = np.array(
+        [
+            [0.01, 0.99],  # query 0, a new fruit: its one candidate is the only fruit in reach
+            [0.0001, 0.9],  # query 1, the fruit that was there: also sure of it, with nowhere else to go
+        ]
+    )
+    np.testing.assert_array_equal(greedy_assign(probs)[0], [0, NO_MATCH])  # 0.99 first
+    choice, probability = optimal_assign(probs)  # 0.01 * 0.9 = 0.009 > 0.99 * 0.0001
+    np.testing.assert_array_equal(choice, [NO_MATCH, 0])
+    np.testing.assert_allclose(probability, [0.01, 0.9])
+
+
+def _optimal_oracle(probs):
+    """Largest product of chosen probabilities over all one-to-one choices (tiny sizes only)."""
+    a, b = probs.shape[0], probs.shape[1] - 1
+    best, best_targets = -1.0, None
+    for targets in itertools.product(range(-1, b), repeat=a):
+        used = [t for t in targets if t >= 0]
+        if len(used) != len(set(used)):
+            continue
+        product = float(np.prod([probs[q, t + 1] for q, t in enumerate(targets)]))
+        if product > best:
+            best, best_targets = product, targets
+    return best, best_targets
+
+
+def test_optimal_assign_matches_oracle_on_random_matrices():
+    rng = np.random.default_rng(4)
+    for _ in range(60):
+        a, b = rng.integers(1, 5, size=2)
+        probs = rng.random((a, b + 1)) * (rng.random((a, b + 1)) < 0.7)  # zeros: masked candidates
+        probs[:, 0] = rng.random(a) + 1e-3  # no match is never masked
+        choice, probability = optimal_assign(probs)
+        used = choice[choice >= 0]
+        assert len(used) == len(set(used))
+        assert all(probs[q, t + 1] > 0 for q, t in enumerate(choice) if t >= 0)
+        np.testing.assert_allclose(probability, probs[np.arange(a), choice + 1])
+        best, _ = _optimal_oracle(probs)
+        assert np.isclose(np.prod(probability), best)
+
+
+def test_optimal_assign_without_candidates_calls_every_fruit_new():
+    choice, probability = optimal_assign(np.array([[0.3], [1.0]]))
+    np.testing.assert_array_equal(choice, [NO_MATCH, NO_MATCH])
+    np.testing.assert_allclose(probability, [0.3, 1.0])

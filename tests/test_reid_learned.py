@@ -1,4 +1,4 @@
-"""The learned matcher's parts on hand-made inputs: mask, greedy, loss, attention layout."""
+"""The learned matcher's parts on hand-made inputs: mask, assignment, loss, attention layout."""
 
 from __future__ import annotations
 
@@ -194,6 +194,25 @@ def test_batch_matching_against_an_empty_previous_session_makes_every_fruit_new(
         np.ones((0, 5)),
     )
     assert choice.tolist() == [NO_MATCH] * 3 and probability.tolist() == [1.0] * 3
+
+
+@pytest.mark.parametrize(
+    "assignment, expected", [("greedy", [0, NO_MATCH, 1]), ("optimal", [NO_MATCH, 0, 1])]
+)
+def test_batch_matching_uses_the_models_assignment(monkeypatch, assignment, expected):
+    # Query 0 is a new fruit with candidate 0 alone in reach; query 1 is candidate 0's fruit,
+    # which also sees candidate 1, the sure match of query 2. Greedy gives candidate 0 to the
+    # surer query 0 and calls query 1 new (product 1e-4); optimal calls query 0 new (6e-3).
+    from fruitpipe.matcher.infer import match
+    from fruitpipe.matcher.model import ReidModel
+    from fruitpipe.matcher.settings import SupportConfig
+
+    model = ReidModel(SupportConfig(), NetworkConfig(assignment=assignment))
+    probs = torch.tensor([[0.01, 0.99, 0.0], [0.0001, 0.6, 0.3999], [0.0001, 0.0, 0.9999]])
+    monkeypatch.setattr(model.matcher, "forward", lambda *args, **kwargs: probs.log())
+    z = model.matcher.config.descriptor_dim
+    choice, _ = match(model, np.zeros((3, z)), np.zeros((3, 3)), np.zeros((2, z)), np.zeros((2, 3)))
+    assert choice.tolist() == expected
 
 
 def test_summary_features_on_a_hand_made_fruit():

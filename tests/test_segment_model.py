@@ -207,10 +207,9 @@ def test_load_checkpoint_names_a_missing_or_foreign_file(tmp_path):
         load_checkpoint(str(tmp_path / "missing.pt"))
 
 
-def test_fine_tuning_scores_the_start_at_its_best_bandwidth():
-    # The shipped weights come with a bandwidth of their own: fine-tuning's epoch 0 is the
-    # best fruit PQ over the grid, as the final bandwidth search would find it (oracle: the
-    # evaluator on segment_row at each bandwidth).
+def test_fine_tuning_scores_and_keeps_the_shipped_bandwidth():
+    # Fine-tuning scores every checkpoint at the shipped model's bandwidth and keeps it; the
+    # grid's table is still written. Oracle: the evaluator on segment_row at each bandwidth.
     from fruitpipe.metrics.panoptic import PanopticEvaluator
 
     table = toy_row()
@@ -220,14 +219,18 @@ def test_fine_tuning_scores_the_start_at_its_best_bandwidth():
     # A preset bandwidth that merges neighbouring fruit: scored there, the start would lose.
     infer = {**TINY.get("infer", {}), "bandwidth": 0.08}
     cfg = segment_config({**TINY, "train": {**TINY["train"], "epochs": 1}, "infer": infer})
-    tuned = train_segmenter([table], [table], cfg, init=start.state_dict)
     net, _, _ = load_segmenter(start.checkpoint())
     per_bandwidth = {}
-    for bandwidth in [*cfg.infer.bandwidth_grid, cfg.infer.bandwidth]:
+    for bandwidth in (start.bandwidth, cfg.infer.bandwidth):
         evaluator = PanopticEvaluator(min_points=20)
         evaluator.add(table.instance, segment_row(net, table.xyz, table.rgb, cfg.infer, bandwidth).instance)
         per_bandwidth[bandwidth] = 100 * evaluator.scores()["fruit"].pq
-    best = max(per_bandwidth[b] for b in cfg.infer.bandwidth_grid)
-    assert per_bandwidth[cfg.infer.bandwidth] < best - 5
+    assert per_bandwidth[cfg.infer.bandwidth] < per_bandwidth[start.bandwidth] - 5
+    tuned = train_segmenter([table], [table], cfg, init=start.state_dict, init_bandwidth=start.bandwidth)
     assert tuned.history[0]["epoch"] == 0
-    assert tuned.history[0]["val_fruit_PQ"] == pytest.approx(best)
+    assert tuned.history[0]["val_fruit_PQ"] == pytest.approx(per_bandwidth[start.bandwidth])
+    assert tuned.bandwidth == start.bandwidth
+    assert [row["bandwidth"] for row in tuned.bandwidth_table] == list(cfg.infer.bandwidth_grid)
+    # Without a bandwidth of its own (another unit), the start is scored at the preset's.
+    plain = train_segmenter([table], [table], cfg, init=start.state_dict)
+    assert plain.history[0]["val_fruit_PQ"] == pytest.approx(per_bandwidth[cfg.infer.bandwidth])

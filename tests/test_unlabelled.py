@@ -108,8 +108,8 @@ def test_a_partly_labelled_sheet_fine_tunes_on_its_pair_and_scores_its_labelled_
     for rule, shipped in fine_tuned.items():
         commands[rule] = next(line for line in proc.stdout.splitlines() if f"fruitpipe {rule} " in line)
         assert f"--init {SHIPPED / shipped}" in commands[rule], commands[rule]
-    # Fine-tuning trains for models.finetune's length, not the from-scratch one.
-    budget = {"segment_epochs": 3, "matcher_steps": 7}
+    # Fine-tuning trains for models.finetune's length and lr, not the from-scratch ones.
+    budget = {"segment_epochs": 3, "matcher_steps": 7, "segment_lr": 0.0002}
     write_config(
         tmp_path, tmp_path / "sheet.tsv", **{**AUTO, "models": {**AUTO["models"], "finetune": budget}}
     )
@@ -118,6 +118,7 @@ def test_a_partly_labelled_sheet_fine_tunes_on_its_pair_and_scores_its_labelled_
         settings = planned_settings(proc.stdout, rule)
         if rule == "segment train":
             assert {p["train"]["epochs"] for p in settings["segment"]["presets"].values()} == {3}
+            assert {p["train"]["lr"] for p in settings["segment"]["presets"].values()} == {0.0002}
         else:
             assert settings["matcher"]["train"]["steps"] == 7
 

@@ -9,6 +9,8 @@ Every function returns, per query, the index of the chosen candidate or ``NO_MAT
   candidate is used up too.
 - :func:`greedy_pairs` is the same rule on a sparse list of allowed pairs (the nearest
   neighbour baseline: pairs within the threshold, best = closest).
+- :func:`optimal_assign` takes the same matrix of probabilities and returns the one-to-one
+  choice with the largest product of the chosen columns' probabilities.
 - :func:`hungarian_pairs` / :func:`hungarian_assign` minimise the total cost of a
   maximum set of allowed pairs (the Riccardi baseline).
 """
@@ -69,6 +71,34 @@ def greedy_assign(scores: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     n_queries, n_cols = scores.shape
     rows, cols = np.divmod(np.arange(n_queries * n_cols), n_cols)
     return greedy_pairs(rows, cols - 1, scores.ravel(), n_queries)
+
+
+def optimal_assign(probs: np.ndarray, floor: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
+    """The assignment of an A x (B+1) probability matrix (column 0 = no match) that maximises
+    the product of the chosen probabilities; returns ``(choice, probability)`` as
+    :func:`greedy_assign`.
+
+    Greedy takes the single most confident pair first, so a new fruit whose only candidate
+    lies within reach takes it from the fruit that was there, which then has nowhere to go.
+    Here each query may also take a "no match" column of its own, costs are ``-log p``
+    (``floor`` keeps them finite) and zero-probability pairs (the distance mask) are not allowed.
+    """
+    probs = np.asarray(probs, dtype=np.float64)
+    if probs.ndim != 2 or probs.shape[1] < 1:
+        raise ValueError(f"probs must be A x (B+1), got shape {probs.shape}")
+    n_queries, n_candidates = probs.shape[0], probs.shape[1] - 1
+    q, c = np.nonzero(probs[:, 1:] > 0)
+    queries = np.arange(n_queries)
+    rows = np.concatenate([q, queries])
+    cols = np.concatenate([c, n_candidates + queries])  # query i's own "no match" column
+    costs = -np.log(np.maximum(np.concatenate([probs[q, c + 1], probs[:, 0]]), floor))
+    choice = hungarian_pairs(rows, cols, costs, n_queries, n_candidates + n_queries)
+    choice[choice >= n_candidates] = NO_MATCH
+    return choice, probs[queries, choice + 1]
+
+
+#: The learned matcher's assignments by name (``matcher.network.assignment``).
+ASSIGNMENTS = {"optimal": optimal_assign, "greedy": greedy_assign}
 
 
 def hungarian_pairs(

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from fruitpipe.assign import NO_MATCH, greedy_assign
+from fruitpipe.assign import ASSIGNMENTS, NO_MATCH
 from fruitpipe.matcher.encoder import encode_supports
 from fruitpipe.matcher.model import ReidModel
 from fruitpipe.matcher.network import match_probabilities
@@ -42,7 +42,8 @@ def match(
     previous_summary: np.ndarray | None = None,
     scores: str = "fused",
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Greedy batch matching of current to previous fruit.
+    """Batch matching of current to previous fruit, one to one, by the model's
+    ``assignment`` (``matcher.network.assignment``).
 
     The summaries (K, 5) (:mod:`fruitpipe.matcher.summary`) are needed by a model trained with
     them; ``scores`` is the read-out (:data:`fruitpipe.matcher.network.SCORES`). Returns per
@@ -63,7 +64,7 @@ def match(
         logits = model.matcher(q_desc, q_xyz, c_desc, c_xyz, *summaries, scores=scores)
         distances = torch.cdist(q_xyz, c_xyz) if len(c_xyz) else q_xyz.new_zeros(len(q_xyz), 0)
         probs = match_probabilities(logits, distances, model.matcher.config.match_radius)
-    return greedy_assign(probs.numpy())
+    return ASSIGNMENTS[model.matcher.config.assignment](probs.numpy())
 
 
 def chosen_ids(choice: np.ndarray, previous_ids: np.ndarray) -> np.ndarray:

@@ -2,7 +2,7 @@
 
 ``Ĥ`` is the row-wise softmax of the matcher's logits (column 0 = no match), ``H*`` the
 ground-truth column per query. The two injectivity terms push the soft assignment
-towards a partial one-to-one map, which the greedy batch matching then reads off:
+towards a partial one-to-one map, which the batch assignment then reads off:
 
 - ``L_row = mean_q (1 − Σ_j Ĥ_qj²)``: zero only when each query puts all its mass on one
   column (a decisive row);

@@ -46,7 +46,7 @@ No-match calibration: a scalar ``no_match_bias`` (a buffer, saved with the weigh
 added to the no-match logit. Training chooses it after the weights, by the mF1 of the
 labelled pairs (:func:`fruitpipe.matcher.train.calibrate_no_match`), just as the nearest-
 neighbour baseline chooses its distance threshold on the training pair: the cross-entropy fits
-probabilities, but the greedy read-out's match-or-not decision is what F1n and F1p
+probabilities, but the assignment's match-or-not decision is what F1n and F1p
 count, and one scalar moves that decision without touching what was learned.
 """
 

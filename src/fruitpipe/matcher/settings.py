@@ -42,6 +42,7 @@ class NetworkConfig:
     summary_prior: bool  # needs fruit_summary
     summary_centre: str  # "pair" | "training" (matcher.pair_prior)
     summary_centre_min_pairs: int
+    assignment: str  # "optimal" | "greedy" (fruitpipe.assign.ASSIGNMENTS); a match-time choice
 
     def to_dict(self) -> dict:
         return asdict(self)

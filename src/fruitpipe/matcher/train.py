@@ -6,7 +6,7 @@ sessions' supports, scores the matrix and takes an AdamW step on
 ``CE + λinj (L_row + L_col)``; with ``train.cosine_decay`` the learning rate falls along a
 cosine to 0, so the late checkpoints that validation picks from are settled weights rather
 than one noisy step each. Every ``eval_every`` steps the model matches the
-validation parts (no augmentation, greedy batch matching) and the weights with the best
+validation parts (no augmentation, the configured one-to-one assignment) and the weights with the best
 validation **mF1** are kept — the score the method is judged by; with a few dozen
 validation fruit the score often plateaus, and a tie goes to the later step. A split
 without new fruit would leave F1n undefined and the choice blind to the no-match decision,
@@ -25,7 +25,7 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from fruitpipe.assign import greedy_assign
+from fruitpipe.assign import ASSIGNMENTS
 from fruitpipe.log import log
 from fruitpipe.matcher.data import (
     MotionModel,
@@ -54,7 +54,7 @@ NEGATIVE_SHARE = 0.2
 
 
 def validation_counts(model: ReidModel, pairs: Sequence[Pair], scores: str = "fused") -> dict[str, int]:
-    """CM/MM/FM/TN/FN of greedy matching summed over the pairs (un-augmented)."""
+    """CM/MM/FM/TN/FN of matching (the model's assignment) summed over the pairs (un-augmented)."""
     total = {"CM": 0, "MM": 0, "FM": 0, "TN": 0, "FN": 0}
     for pair in pairs:
         prev_desc = encode(model, pair.previous.supports)
@@ -88,7 +88,8 @@ def calibrate_no_match(
     scores: str = "fused",
     prefer: float = 0.0,
 ) -> tuple[float, list[dict]]:
-    """Set the no-match bias of read-out ``scores`` to the grid value with the best mF1 on ``pairs``.
+    """Set the no-match bias of read-out ``scores`` to the grid value with the best mF1 on ``pairs``
+    (matched by the model's assignment).
 
     Logits are computed once (the bias only shifts column 0), so the sweep is cheap. Among
     equally good biases the one closest to ``prefer`` wins: 0, the smallest change to what
@@ -96,6 +97,7 @@ def calibrate_no_match(
     the row's one. Returns the chosen bias and the sweep (bias, mF1) for the summary.
     """
     model.matcher.bias(scores).zero_()
+    assign = ASSIGNMENTS[model.matcher.config.assignment]
     cases = []
     for pair in pairs:
         prev_desc = torch.as_tensor(encode(model, pair.previous.supports))
@@ -114,7 +116,7 @@ def calibrate_no_match(
             shifted = logits.clone()
             shifted[:, 0] += float(bias)
             probs = match_probabilities(shifted, distances, model.matcher.config.match_radius)
-            choice, _ = greedy_assign(probs.numpy())
+            choice, _ = assign(probs.numpy())
             for key, value in reid_counts(gt, chosen_ids(choice, prev_ids)).items():
                 total[key] += value
         sweep.append({"bias": float(bias), "mF1": reid_scores(total)["mF1"]})

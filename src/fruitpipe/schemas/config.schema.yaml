@@ -234,6 +234,13 @@ properties:
               mutual nearest neighbours, no labels needed) or training (the labelled pair's).
             enum: [pair, training]
             default: pair
+          assignment:
+            description: >
+              One-to-one choice from the match probabilities - optimal (the largest product of
+              the chosen probabilities, each fruit free to be new) or greedy (the paper's: the most
+              probable pair first).
+            enum: [optimal, greedy]
+            default: optimal
           summary_centre_min_pairs:
             description: Fewest confident pairs for a pair's own mu; with fewer the training mu is used.
             type: integer
@@ -622,6 +629,14 @@ properties:
             type: integer
             minimum: 1
             default: 4
+          segment_lr:
+            description: >
+              The segmenter's lr0 when fine-tuning (from scratch: the preset's train.lr). The
+              shipped weights are settled; at the preset's lr0 four epochs on one early week moved
+              them off what held in the row's later weeks.
+            type: number
+            exclusiveMinimum: 0
+            default: 0.0005
           matcher_steps:
             description: Steps of the matcher's fine-tuning (the from-scratch length is matcher.train.steps).
             type: integer

@@ -4,7 +4,8 @@ AdamW with ``lr0 · decay^epoch`` and gradient-norm clipping. Every ``val_every`
 (and after the last) the whole ``val`` rows are segmented exactly as at inference (tiles,
 mean shift, stitching) and the weights with the best fruit PQ are kept. With those weights
 the mean-shift bandwidth is then chosen from a grid, and the grid's scores are returned as
-the bandwidth table (the paper's bandwidth ablation).
+the bandwidth table (the paper's bandwidth ablation). Fine-tuning keeps the shipped
+model's bandwidth (:func:`train_segmenter`).
 """
 
 from __future__ import annotations
@@ -91,18 +92,15 @@ def _score(
 
 
 def _val_pq(
-    rows: list[_ValRow], outputs: list[list[TileOutput]], cfg: SegmentConfig, min_points: int, over_grid: bool
+    rows: list[_ValRow],
+    outputs: list[list[TileOutput]],
+    cfg: SegmentConfig,
+    min_points: int,
+    bandwidth: float,
 ) -> float:
-    """Val fruit PQ of one checkpoint: at the preset's bandwidth, or at the grid's best.
-
-    Fine-tuning compares the shipped weights with its own epochs. The shipped weights come
-    with a bandwidth of their own (chosen where they were trained), so each checkpoint is
-    scored at the bandwidth the grid would choose for it; at the preset's single bandwidth
-    the shipped weights lost to epochs that then did worse on the row's other weeks.
-    """
-    bandwidths = cfg.infer.bandwidth_grid if over_grid else [cfg.infer.bandwidth]
+    """Val fruit PQ of one checkpoint at ``bandwidth``."""
     scales = [unit_metres(out, cfg.infer) for out in outputs]
-    return max(_score(rows, outputs, scales, bw, cfg, min_points).scores()["fruit"].pq for bw in bandwidths)
+    return _score(rows, outputs, scales, bandwidth, cfg, min_points).scores()["fruit"].pq
 
 
 def train_segmenter(
@@ -111,12 +109,16 @@ def train_segmenter(
     cfg: SegmentConfig,
     min_points: int = 20,
     init: dict | None = None,
+    init_bandwidth: float | None = None,
 ) -> TrainResult:
     """Train the network (see module doc); ``min_points`` is the evaluator's threshold.
 
     ``init`` (a state dict, e.g. the shipped model's) fine-tunes: training starts from it, and
     it is scored on val before the first epoch (epoch 0), so fine-tuning keeps it unless an
-    epoch does better (every checkpoint at its best bandwidth of the grid)."""
+    epoch does better. ``init_bandwidth`` (the shipped model's, in the preset's unit) is then
+    the bandwidth every checkpoint is scored at and the one kept: it was chosen on more rows
+    than the row's val week, and on held-out seasons choosing it again on that one week cost
+    more PQ than it won. The grid's table is still computed, for the record."""
     start = time.perf_counter()
     tc = cfg.train
     torch.manual_seed(tc.seed)
@@ -129,11 +131,12 @@ def train_segmenter(
     opt = torch.optim.AdamW(net.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     schedule = torch.optim.lr_scheduler.ExponentialLR(opt, gamma=tc.lr_decay)
     best_state, best_pq, best_epoch = copy.deepcopy(net.state_dict()), -1.0, -1
+    selection_bandwidth = cfg.infer.bandwidth if init_bandwidth is None else init_bandwidth
     history = []
     if init is not None and val_rows:
         net.eval()
         outputs = [predict_tiles(net, r.xyz, r.rgb, r.tiles) for r in val_rows]
-        best_pq = _val_pq(val_rows, outputs, cfg, min_points, over_grid=True)
+        best_pq = _val_pq(val_rows, outputs, cfg, min_points, selection_bandwidth)
         best_epoch = 0
         history.append({"epoch": 0, "val_fruit_PQ": 100 * best_pq})
         log.info("epoch 0 (the initial weights): val_fruit_PQ %.4g", 100 * best_pq)
@@ -158,7 +161,7 @@ def train_segmenter(
         record = {"epoch": epoch + 1, **{k: float(np.mean([step[k] for step in losses])) for k in losses[0]}}
         if val_rows and ((epoch + 1) % tc.val_every == 0 or epoch + 1 == tc.epochs):
             outputs = [predict_tiles(net, r.xyz, r.rgb, r.tiles) for r in val_rows]
-            pq = _val_pq(val_rows, outputs, cfg, min_points, over_grid=init is not None)
+            pq = _val_pq(val_rows, outputs, cfg, min_points, selection_bandwidth)
             record["val_fruit_PQ"] = 100 * pq
             if pq > best_pq:
                 best_state, best_pq, best_epoch = copy.deepcopy(net.state_dict()), pq, epoch + 1
@@ -172,6 +175,8 @@ def train_segmenter(
     bandwidth, table = (
         select_bandwidth(net, val_rows, cfg, min_points) if val_rows else (cfg.infer.bandwidth, [])
     )
+    if init_bandwidth is not None:
+        bandwidth = init_bandwidth
     return TrainResult(
         best_state,
         cfg,

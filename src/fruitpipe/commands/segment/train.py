@@ -41,15 +41,24 @@ def run(args: argparse.Namespace) -> int:
     cfg = segment_config(preset, f"segment.presets.{name}")
     cfg.train.seed = args.seed
     configure_torch(args.threads)
-    init = None
+    init, init_bandwidth = None, None
     if args.init:
-        start, start_cfg, _ = load_checkpoint(args.init)
+        start, start_cfg, start_bandwidth = load_checkpoint(args.init)
         check_fits(args.init, start_cfg, preset["model"], f"segment.presets.{name}.model", whole=True)
         init = start.state_dict()
+        if start_cfg.infer.bandwidth_unit == cfg.infer.bandwidth_unit:
+            init_bandwidth = start_bandwidth
+        else:
+            log.info(
+                "%s clusters in %s, the preset in %s: fine-tuning selects at the preset's bandwidth",
+                args.init,
+                start_cfg.infer.bandwidth_unit,
+                cfg.infer.bandwidth_unit,
+            )
     train = [labelled_points(p) for p in args.train]
     val = [labelled_points(p) for p in args.val]
     with timed(f"training on {len(train)} session(s), validating on {len(val)}"):
-        result = train_segmenter(train, val, cfg, section["evaluate"]["min_points"], init)
+        result = train_segmenter(train, val, cfg, section["evaluate"]["min_points"], init, init_bandwidth)
     unit = result.config.infer.bandwidth_unit
     log.info(
         "kept epoch %d (val fruit PQ %.2f), bandwidth %s, %.1f s",
