@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 
 import numpy as np
@@ -27,6 +28,7 @@ from fruitpipe.matcher.data import (
 )
 from fruitpipe.matcher.descriptors import read_descriptors
 from fruitpipe.matcher.model import ReidModel
+from fruitpipe.matcher.network import SCORES
 from fruitpipe.matcher.settings import MatcherAugmentation, MatcherTraining, NetworkConfig, SupportConfig
 from fruitpipe.matcher.summary import fruit_summary
 from fruitpipe.matcher.support import extract_supports
@@ -203,13 +205,27 @@ def test_on_a_tie_fine_tuning_keeps_the_shipped_weights_and_bias(pair, monkeypat
     _, tuned = train_model([pair], SUPPORT, MATCHER, cfg, init=start)
     assert tuned["best_step"] == 0
     monkeypatch.undo()
-    # Equally good biases: the one closest to the preferred (the shipped) one wins, else to 0.
+    # Equally good biases: the one closest to 0 wins.
     _, val = split_along_row(pair, 0.3)
     grid = np.array([-40.0, -30.0])  # both match every query that has a candidate in reach
     _, sweep = calibrate_no_match(start, [val], grid)
     assert sweep[0]["mF1"] == sweep[1]["mF1"]
     assert calibrate_no_match(start, [val], grid)[0] == -30.0
-    assert calibrate_no_match(start, [val], grid, prefer=-36.0)[0] == -40.0
+
+
+def test_fine_tuning_keeps_the_shipped_no_match_biases(pair):
+    # Calibrated on every pretraining pair, the shipped biases outweigh one row's pair: a
+    # fine-tuned model carries them unchanged, even where the row's own sweep would move them.
+    cfg = MatcherTraining(steps=4, eval_every=2, window_fruit=24, seed=0)
+    start, _ = train_model([pair], SUPPORT, MATCHER, cfg)
+    for scores, value in zip(SCORES, (7.5, -3.25, 2.0)):
+        start.matcher.bias(scores).fill_(value)
+    assert calibrate_no_match(copy.deepcopy(start), [pair])[0] != 7.5  # the row's sweep would move it
+    tuned, info = train_model([pair], SUPPORT, MATCHER, cfg, init=start)
+    assert [float(tuned.matcher.bias(s)) for s in SCORES] == [7.5, -3.25, 2.0]
+    assert info["no_match_bias"] == 7.5
+    assert info["read_out_no_match_bias"]["network"] == 2.0
+    assert info["bias_sweep"] == []
 
 
 def test_no_match_bias_sweep_agrees_with_full_matching_and_keeps_the_best(pair):

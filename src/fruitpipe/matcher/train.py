@@ -40,7 +40,7 @@ from fruitpipe.matcher.encoder import DEFAULT_CHANNELS, encode_supports
 from fruitpipe.matcher.infer import chosen_ids, encode, match
 from fruitpipe.matcher.losses import matching_loss
 from fruitpipe.matcher.model import ReidModel
-from fruitpipe.matcher.network import SCORES, match_probabilities
+from fruitpipe.matcher.network import match_probabilities
 from fruitpipe.matcher.settings import MatcherTraining, NetworkConfig, SupportConfig
 from fruitpipe.matcher.summary import FEATURES, SUMMARY_COLUMNS, summary_features
 from fruitpipe.metrics.reid import reid_counts, reid_scores
@@ -86,15 +86,13 @@ def calibrate_no_match(
     pairs: Sequence[Pair],
     grid: np.ndarray = BIAS_GRID,
     scores: str = "fused",
-    prefer: float = 0.0,
 ) -> tuple[float, list[dict]]:
     """Set the no-match bias of read-out ``scores`` to the grid value with the best mF1 on ``pairs``
     (matched by the model's assignment).
 
     Logits are computed once (the bias only shifts column 0), so the sweep is cheap. Among
-    equally good biases the one closest to ``prefer`` wins: 0, the smallest change to what
-    training learned, or a fine-tuned model's shipped bias, calibrated on many more pairs than
-    the row's one. Returns the chosen bias and the sweep (bias, mF1) for the summary.
+    equally good biases the one closest to 0 wins, the smallest change to what training
+    learned. Returns the chosen bias and the sweep (bias, mF1) for the summary.
     """
     model.matcher.bias(scores).zero_()
     assign = ASSIGNMENTS[model.matcher.config.assignment]
@@ -121,7 +119,7 @@ def calibrate_no_match(
                 total[key] += value
         sweep.append({"bias": float(bias), "mF1": reid_scores(total)["mF1"]})
     best = max(s["mF1"] for s in sweep)
-    chosen = min((s["bias"] for s in sweep if s["mF1"] == best), key=lambda bias: abs(bias - prefer))
+    chosen = min((s["bias"] for s in sweep if s["mF1"] == best), key=abs)
     model.matcher.bias(scores).fill_(chosen)
     return chosen, sweep
 
@@ -204,7 +202,7 @@ def train_model(
     """Train on the spatial training parts of ``pairs``; returns the best model and a summary.
 
     ``init`` (e.g. the shipped model) fine-tunes: its weights and fitted priors are the start and,
-    scored as step 0, the model to beat on validation."""
+    scored as step 0, the model to beat on validation; its no-match biases are kept."""
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     splits = [split_along_row(p, cfg.val_fraction) for p in pairs]
@@ -272,18 +270,24 @@ def train_model(
                 best, best_step, best_state = score, step, copy.deepcopy(model.state_dict())
     model.load_state_dict(best_state)
     model.eval()
-    shipped = {scores: float(init.matcher.bias(scores)) if init is not None else 0.0 for scores in SCORES}
-    bias, sweep = calibrate_no_match(model, calibration, prefer=shipped["fused"])
-    read_out_biases = {
-        scores: calibrate_no_match(model, calibration, scores=scores, prefer=shipped[scores])[0]
-        for scores in ("priors", "network")
-        if scores != "priors" or matcher.spatial_prior or matcher.summary_prior
-    }
+    has_priors = matcher.spatial_prior or matcher.summary_prior
+    read_outs = ["priors", "network"] if has_priors else ["network"]
+    if init is None:
+        bias, sweep = calibrate_no_match(model, calibration)
+        read_out_biases = {
+            scores: calibrate_no_match(model, calibration, scores=scores)[0] for scores in read_outs
+        }
+    else:
+        # The shipped biases were calibrated on every pretraining pair. On one row's pair, with a
+        # handful of new fruit, the sweep moved them by up to 6 logits and cost held-out seasons
+        # more than it won, so fine-tuning keeps them (they are buffers: the weights' state has them).
+        bias, sweep = float(model.matcher.bias("fused")), []
+        read_out_biases = {scores: float(model.matcher.bias(scores)) for scores in read_outs}
     calibrated = validation_mf1(model, val_parts)
     log.info(
-        "no-match bias %+.2f (whole pairs mF1 %.3f): validation mF1 %.3f -> %.3f",
+        "no-match bias %+.2f (%s): validation mF1 %.3f -> %.3f",
         bias,
-        max(s["mF1"] for s in sweep),
+        f"whole pairs mF1 {max(s['mF1'] for s in sweep):.3f}" if sweep else "the shipped one, kept",
         best,
         calibrated,
     )
