@@ -76,13 +76,15 @@ rule match_attention:
         matches="results/matches/attention/{instances}/{session}.parquet",
     log:
         "results/logs/match_attention/{instances}/{session}.log",
+    params:
+        assignment=config["matcher"]["network"]["assignment"],
     threads: 1
     resources:
         mem_mb=2000,
         runtime=5,
     shell:
         "fruitpipe reid match --model {input.model:q} --previous {input.previous:q} --current {input.current:q}"
-        " --threads {threads} --out {output.matches:q} 2> {log:q}"
+        " --assignment {params.assignment} --threads {threads} --out {output.matches:q} 2> {log:q}"
 
 
 rule match_priors:
@@ -96,10 +98,13 @@ rule match_priors:
         matches="results/matches/priors/{instances}/{session}.parquet",
     log:
         "results/logs/match_priors/{instances}/{session}.log",
+    params:
+        assignment=config["matcher"]["network"]["assignment"],
     threads: 1
     resources:
         mem_mb=2000,
         runtime=5,
     shell:
         "fruitpipe reid match --scores priors --model {input.model:q} --previous {input.previous:q}"
-        " --current {input.current:q} --threads {threads} --out {output.matches:q} 2> {log:q}"
+        " --current {input.current:q} --assignment {params.assignment} --threads {threads}"
+        " --out {output.matches:q} 2> {log:q}"

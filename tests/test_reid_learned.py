@@ -211,8 +211,10 @@ def test_batch_matching_uses_the_models_assignment(monkeypatch, assignment, expe
     probs = torch.tensor([[0.01, 0.99, 0.0], [0.0001, 0.6, 0.3999], [0.0001, 0.0, 0.9999]])
     monkeypatch.setattr(model.matcher, "forward", lambda *args, **kwargs: probs.log())
     z = model.matcher.config.descriptor_dim
-    choice, _ = match(model, np.zeros((3, z)), np.zeros((3, 3)), np.zeros((2, z)), np.zeros((2, 3)))
-    assert choice.tolist() == expected
+    fruit = (np.zeros((3, z)), np.zeros((3, 3)), np.zeros((2, z)), np.zeros((2, 3)))
+    assert match(model, *fruit)[0].tolist() == expected
+    other = "greedy" if assignment == "optimal" else "optimal"  # a given assignment overrides the model's
+    assert match(model, *fruit, assignment=other)[0].tolist() != expected
 
 
 def test_summary_features_on_a_hand_made_fruit():

@@ -358,6 +358,22 @@ def test_cli_train_describe_match(tmp_path):
         matches = read_matches(out)
         assert sorted(matches["fruit_id"]) == sorted(fruits["fruit_id"])
         assert metadata_of(pq.read_table(out))["method"] == method
+    # --assignment overrides the model's: the same choice as match() with that assignment.
+    from fruitpipe.matcher.infer import match
+    from fruitpipe.matcher.model import load_model
+
+    prev, cur = (read_descriptors(tmp_path / f"{name}.desc.parquet") for name in ("prev", "cur"))
+    loaded, _ = load_model(model)
+    for assignment in ("greedy", "optimal"):
+        out = tmp_path / f"{assignment}.parquet"
+        given = ["--assignment", assignment, "--model", model, *args, "--out", str(out)]
+        assert main(["reid", "match", *given]) == 0
+        choice, _ = match(
+            loaded, cur.descriptors, cur.centres, prev.descriptors, prev.centres, cur.summary, prev.summary,
+            assignment=assignment,
+        )  # fmt: skip
+        expected = np.where(choice < 0, np.nan, prev.fruit_id[np.maximum(choice, 0)].astype(float))
+        np.testing.assert_array_equal(read_matches(out)["previous_fruit_id"].to_numpy(), expected)
 
 
 def test_cli_errors_name_the_file(tmp_path, capsys):

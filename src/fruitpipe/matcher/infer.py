@@ -41,9 +41,10 @@ def match(
     current_summary: np.ndarray | None = None,
     previous_summary: np.ndarray | None = None,
     scores: str = "fused",
+    assignment: str | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Batch matching of current to previous fruit, one to one, by the model's
-    ``assignment`` (``matcher.network.assignment``).
+    """Batch matching of current to previous fruit, one to one, by ``assignment`` (a name of
+    :data:`fruitpipe.assign.ASSIGNMENTS`; None: the model's ``matcher.network.assignment``).
 
     The summaries (K, 5) (:mod:`fruitpipe.matcher.summary`) are needed by a model trained with
     them; ``scores`` is the read-out (:data:`fruitpipe.matcher.network.SCORES`). Returns per
@@ -64,7 +65,7 @@ def match(
         logits = model.matcher(q_desc, q_xyz, c_desc, c_xyz, *summaries, scores=scores)
         distances = torch.cdist(q_xyz, c_xyz) if len(c_xyz) else q_xyz.new_zeros(len(q_xyz), 0)
         probs = match_probabilities(logits, distances, model.matcher.config.match_radius)
-    return ASSIGNMENTS[model.matcher.config.assignment](probs.numpy())
+    return ASSIGNMENTS[assignment or model.matcher.config.assignment](probs.numpy())
 
 
 def chosen_ids(choice: np.ndarray, previous_ids: np.ndarray) -> np.ndarray:

@@ -5,6 +5,8 @@ the descriptor tables ``fruitpipe reid describe`` wrote. ``--scores`` picks the 
 ``fused`` (default; method ``attention``: learned logit and both priors), ``priors`` (method
 ``priors``: the trained spatial and summary priors alone, no network) or ``network`` (the
 learned logit alone, for benchmarks); each uses its own calibrated no-match bias.
+``--assignment`` (``optimal`` or ``greedy``) overrides the one the model was saved with, so a
+shipped model follows config ``matcher.network.assignment`` too.
 """
 
 from __future__ import annotations
@@ -28,6 +30,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=tuple(METHODS),
         default="fused",
         help="fused (attention, default), priors (the fitted priors alone) or network (learned logit alone)",
+    )
+    parser.add_argument(
+        "--assignment",
+        choices=("optimal", "greedy"),
+        help="one-to-one choice from the probabilities (default: the model's matcher.network.assignment)",
     )
 
 
@@ -68,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
             current.summary,
             previous.summary,
             args.scores,
+            args.assignment,
         )
     prev_ids = chosen_ids(choice, previous.fruit_id).astype(float)
     prev_ids[prev_ids == 0] = -1
