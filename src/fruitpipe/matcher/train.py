@@ -211,7 +211,6 @@ def train_model(
     if not train_parts or not val_parts:
         raise ValueError("the spatial split left no training or no validation fruit")
     val_parts, val_made = _scorable(val_parts, cfg.seed, "validation split")
-    calibration, _ = _scorable(list(pairs), cfg.seed + 1, "no-match calibration pairs")
     model = ReidModel(support, matcher, init.channels if init is not None else channels)
     variance = motion_variance(train_parts, matcher.match_radius)
     if init is not None:
@@ -273,6 +272,7 @@ def train_model(
     has_priors = matcher.spatial_prior or matcher.summary_prior
     read_outs = ["priors", "network"] if has_priors else ["network"]
     if init is None:
+        calibration, _ = _scorable(list(pairs), cfg.seed + 1, "no-match calibration pairs")
         bias, sweep = calibrate_no_match(model, calibration)
         read_out_biases = {
             scores: calibrate_no_match(model, calibration, scores=scores)[0] for scores in read_outs

@@ -177,6 +177,8 @@ def train_segmenter(
     )
     if init_bandwidth is not None:
         bandwidth = init_bandwidth
+        unit = cfg.infer.bandwidth_unit
+        log.info("fine-tuning keeps the shipped bandwidth %s", bandwidth_text(bandwidth, unit))
     return TrainResult(
         best_state,
         cfg,
@@ -212,7 +214,7 @@ def select_bandwidth(
         )
     best = max(table, key=lambda r: r["PQ"])
     log.info(
-        "bandwidth %s chosen on val (fruit PQ %.2f)",
+        "bandwidth %s is the grid's best on val (fruit PQ %.2f)",
         bandwidth_text(best["bandwidth"], cfg.infer.bandwidth_unit),
         best["PQ"],
     )
