@@ -113,6 +113,7 @@ segment:
         grad_clip: 1.0                  # gradient-norm clipping
         crop_width: 0.3                 # (m) along the row, as the paper
         val_every: 4                    # epochs between checkpoint selections on val
+        ema_decay: 0.98                 # the weights scored and kept: their moving average per step (0: raw)
         loss: {ce: 2.0, lovasz: 10.0, offset: 10.0}      # the paper's weights
         augment: {yaw: true, flip: true, scale: [0.97, 1.03], jitter_sigma: 0.0005, jitter_clip: 0.002,
                   keep: [1.0, 1.0], light_gain: 0.0, light_tint: 0.0}  # thinning and relighting: off (docs/models.md)
@@ -140,6 +141,7 @@ segment:
         grad_clip: 1.0
         crop_width: 0.3
         val_every: 5
+        ema_decay: 0                    # the reference keeps the raw weights
         loss: {ce: 2.0, lovasz: 10.0, offset: 10.0}
         augment: {yaw: true, flip: true, scale: [0.97, 1.03], jitter_sigma: 0.0005, jitter_clip: 0.002,
                   keep: [1.0, 1.0], light_gain: 0.0, light_tint: 0.0}  # the paper's: all points, their own light
@@ -153,7 +155,7 @@ segment:
         min_cluster_points: 5           # the reference's MIN_CLUSTER
     tiny:                               # for workflow tests: seconds, not a useful model
       model: {voxel_size: 0.01, channels: [8, 8, 8, 8, 8, 8, 8, 8, 8], offset_channels: [8], offset_hidden: 8}
-      train: {epochs: 1, steps_per_epoch: 2, batch_size: 1, lr: 0.002, val_every: 1}
+      train: {epochs: 1, steps_per_epoch: 2, batch_size: 1, lr: 0.002, val_every: 1, ema_decay: 0}
       infer: {bandwidth_unit: m, bandwidth: 0.015, bandwidth_grid: [0.01, 0.02]}
   classical:                # the baseline: colour/geometry rules + DBSCAN, tuned on val by Optuna
     voxel_size: 0.004       # (m) features and clustering run on voxels

@@ -81,6 +81,7 @@ TINY = {
         "lr": 0.01,
         "crop_width": 0.3,
         "val_every": 2,
+        "ema_decay": 0.0,
     },
     "infer": {
         "tile_width": 0.3,
@@ -196,6 +197,37 @@ def test_a_checkpoint_from_before_the_bandwidth_unit_clusters_in_metres():
     assert load_segmenter(train_segmenter([toy_row()], [], spread).checkpoint())[1].infer.bandwidth_unit == (
         "centre_spread"
     )
+
+
+def test_the_kept_weights_are_the_moving_average_of_every_step(monkeypatch):
+    # Oracle: the parameters after each optimiser step, recorded, averaged by hand.
+    import fruitpipe.segment.train as train_module
+
+    steps = []
+
+    class Recording(torch.optim.AdamW):
+        def step(self, closure=None):
+            out = super().step(closure)
+            steps.append([p.detach().clone() for group in self.param_groups for p in group["params"]])
+            return out
+
+    monkeypatch.setattr(train_module.torch.optim, "AdamW", Recording)
+    decay = 0.6
+    cfg = segment_config(
+        {**TINY, "train": {**TINY["train"], "epochs": 2, "steps_per_epoch": 2, "ema_decay": decay}}
+    )
+    start = PanopticNet(cfg.model)
+    names = [name for name, _ in start.named_parameters()]
+    init = {name: value.clone() for name, value in start.state_dict().items()}
+    initial = [init[name] for name in names]
+    result = train_segmenter([toy_row()], [], cfg, init=init)
+    assert len(steps) == 4
+    average = initial
+    for weights in steps:
+        average = [decay * a + (1 - decay) * w for a, w in zip(average, weights)]
+    for name, expected in zip(names, average):
+        torch.testing.assert_close(result.state_dict[name], expected)
+    assert not torch.equal(result.state_dict[names[0]], steps[-1][0])  # not the last step's weights
 
 
 def test_load_checkpoint_names_a_missing_or_foreign_file(tmp_path):

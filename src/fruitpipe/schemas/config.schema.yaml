@@ -797,6 +797,14 @@ $defs:
             minimum: 1
             description: Epochs between checkpoint selections on val (the last epoch is always validated).
             default: 4
+          ema_decay:
+            type: number
+            minimum: 0
+            exclusiveMaximum: 1
+            description: >-
+              Per-step decay of the moving average of the weights that are scored on val and kept
+              (0 scores the raw weights; 0.98 averages over about 50 steps, four epochs of the cpu preset).
+            default: 0.98
           loss:
             description: Weights of the three loss terms.
             type: object

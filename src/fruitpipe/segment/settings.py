@@ -23,7 +23,7 @@ from fruitpipe.settings import from_schema, preset_defaults
 @dataclass
 @from_schema(lambda: preset_defaults("train"))
 class SegmenterTraining:
-    """Optimisation: AdamW, lr0 · decay^epoch, gradient clipping, checkpoint by val fruit PQ."""
+    """Optimisation: AdamW, lr0 · decay^epoch, clipping, weight average, checkpoint by val fruit PQ."""
 
     epochs: int
     steps_per_epoch: int
@@ -34,6 +34,7 @@ class SegmenterTraining:
     grad_clip: float
     crop_width: float
     val_every: int  # epochs between validations (the last epoch is always validated)
+    ema_decay: float  # 0: score the raw weights; else their exponential moving average per step
     seed: int = 0
     loss: LossWeights = field(default_factory=LossWeights)
     augment: SegmenterAugmentation = field(default_factory=SegmenterAugmentation)

@@ -1,8 +1,12 @@
 """Training: crops from the ``train`` sessions, checkpoint and bandwidth chosen on ``val``.
 
-AdamW with ``lr0 · decay^epoch`` and gradient-norm clipping. Every ``val_every`` epochs
-(and after the last) the whole ``val`` rows are segmented exactly as at inference (tiles,
-mean shift, stitching) and the weights with the best fruit PQ are kept. With those weights
+AdamW with ``lr0 · decay^epoch`` and gradient-norm clipping. With ``ema_decay`` above 0 the
+weights that are scored and kept are an exponential moving average of the steps' weights
+(buffers included): the preset's lr stays high to its last epoch, so the raw weights of any one
+epoch are a noisy draw, and which one the single val week picks decided several PQ points on
+held-out seasons. Every ``val_every`` epochs (and after the last) the whole ``val`` rows are
+segmented exactly as at inference (tiles, mean shift, stitching) and the weights with the best
+fruit PQ are kept. With those weights
 the mean-shift bandwidth is then chosen from a grid, and the grid's scores are returned as
 the bandwidth table (the paper's bandwidth ablation). Fine-tuning keeps the shipped
 model's bandwidth (:func:`train_segmenter`).
@@ -128,6 +132,7 @@ def train_segmenter(
     net = PanopticNet(cfg.model)
     if init is not None:
         net.load_state_dict(init)
+    scored = _averaged(net, tc.ema_decay)
     opt = torch.optim.AdamW(net.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     schedule = torch.optim.lr_scheduler.ExponentialLR(opt, gamma=tc.lr_decay)
     best_state, best_pq, best_epoch = copy.deepcopy(net.state_dict()), -1.0, -1
@@ -154,23 +159,25 @@ def train_segmenter(
             terms["loss"].backward()
             torch.nn.utils.clip_grad_norm_(net.parameters(), tc.grad_clip)
             opt.step()
+            if scored is not net:
+                scored.update_parameters(net)
             losses.append({k: float(v.detach()) for k, v in terms.items()})
             if hasattr(bar, "set_postfix"):
                 bar.set_postfix(loss=f"{losses[-1]['loss']:.3f}")
         schedule.step()
         record = {"epoch": epoch + 1, **{k: float(np.mean([step[k] for step in losses])) for k in losses[0]}}
         if val_rows and ((epoch + 1) % tc.val_every == 0 or epoch + 1 == tc.epochs):
-            outputs = [predict_tiles(net, r.xyz, r.rgb, r.tiles) for r in val_rows]
+            outputs = [predict_tiles(_module(scored), r.xyz, r.rgb, r.tiles) for r in val_rows]
             pq = _val_pq(val_rows, outputs, cfg, min_points, selection_bandwidth)
             record["val_fruit_PQ"] = 100 * pq
             if pq > best_pq:
-                best_state, best_pq, best_epoch = copy.deepcopy(net.state_dict()), pq, epoch + 1
+                best_state, best_pq, best_epoch = copy.deepcopy(_module(scored).state_dict()), pq, epoch + 1
         history.append(record)
         log.info(
             "epoch %d: %s", epoch + 1, ", ".join(f"{k} {v:.4g}" for k, v in record.items() if k != "epoch")
         )
     if best_epoch < 0:  # no validation session: keep the last weights
-        best_state, best_epoch = copy.deepcopy(net.state_dict()), tc.epochs
+        best_state, best_epoch = copy.deepcopy(_module(scored).state_dict()), tc.epochs
     net.load_state_dict(best_state)
     bandwidth, table = (
         select_bandwidth(net, val_rows, cfg, min_points) if val_rows else (cfg.infer.bandwidth, [])
@@ -189,6 +196,21 @@ def train_segmenter(
         table,
         time.perf_counter() - start,
     )
+
+
+def _averaged(net: PanopticNet, decay: float) -> torch.nn.Module:
+    """The model whose weights are scored and kept: ``net`` itself, or its moving average."""
+    if decay == 0:
+        return net
+    from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+
+    averaged = AveragedModel(net, multi_avg_fn=get_ema_multi_avg_fn(decay), use_buffers=True)
+    averaged.update_parameters(net)  # the first update copies: the average starts at the initial weights
+    return averaged
+
+
+def _module(scored: torch.nn.Module) -> torch.nn.Module:
+    return getattr(scored, "module", scored)
 
 
 def select_bandwidth(
