@@ -204,7 +204,7 @@ pretrain:
   overrides: {row_length: 1.0}  # on every member: a 1 m row, minutes per season
   train_members: [100001, 100002, 100003, 100004]  # family seeds, role train
   tune_members: [200001]  # family seeds, role tune: checkpoint, bandwidth and threshold selection
-  segment_epochs: 32      # the segmenter's epochs (the segment preset's other knobs apply)
+  segment_epochs: 48      # the segmenter's epochs (the segment preset's other knobs apply)
   matcher_steps: 300      # the matcher's steps (the matcher section's other knobs apply)
   tied_pairs: false       # true: the matcher also learns on the new segmenter's fruit, tied to ground truth ...
   tie_iou: 0.25           # ... above this IoU

@@ -675,7 +675,7 @@ properties:
         description: Epochs of the segmenter's training (the preset's other training knobs apply).
         type: integer
         minimum: 1
-        default: 32
+        default: 48
       matcher_steps:
         description: Steps of the matcher's training (the matcher section's other knobs apply).
         type: integer
