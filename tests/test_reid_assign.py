@@ -153,3 +153,21 @@ def test_optimal_assign_without_candidates_calls_every_fruit_new():
     choice, probability = optimal_assign(np.array([[0.3], [1.0]]))
     np.testing.assert_array_equal(choice, [NO_MATCH, NO_MATCH])
     np.testing.assert_allclose(probability, [0.3, 1.0])
+
+
+def test_the_cli_the_schema_and_the_code_offer_the_same_assignments():
+    # The CLI lists its choices literally (importing fruitpipe.assign would load scipy at start).
+    import argparse
+
+    import yaml
+
+    from fruitpipe.assign import ASSIGNMENTS
+    from fruitpipe.commands.reid import match
+    from fruitpipe.settings import SCHEMA_PATH
+
+    parser = argparse.ArgumentParser()
+    match.add_arguments(parser)
+    cli = next(action.choices for action in parser._actions if action.dest == "assignment")
+    schema = yaml.safe_load(SCHEMA_PATH.read_text())
+    enum = schema["properties"]["matcher"]["properties"]["network"]["properties"]["assignment"]["enum"]
+    assert set(cli) == set(ASSIGNMENTS) == set(enum)
