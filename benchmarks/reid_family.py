@@ -1,12 +1,14 @@
 """Held-out seasons: the shipped models zero-shot, fine-tuned on the first pair, or trained on it.
 
     python benchmarks/reid_family.py [--seasons 6] [--sessions 5] [--modes pretrained finetune train]
-                                     [--preset demo] [--workdir results/reid_family] [--cores 2]
+                                     [--preset demo] [--row-length M] [--workdir results/reid_family]
+                                     [--cores 2]
     python benchmarks/reid_family.py --preset tiny --seasons 2 --modes train   # a quick run
 
 Each of the first K ``test`` members of the family of seasons (seeds that pre-training and
 tuning never saw; docs/synth.md) is generated at the pretraining's size (config ``pretrain``:
-its preset, here with ``--sessions`` weeks; ``--preset tiny``: a 0.4 m row) and the workflow
+its preset, here with ``--sessions`` weeks; ``--preset tiny``: a 0.4 m row; ``--row-length``: a
+longer row, so that more new fruit decide each season's F1n) and the workflow
 runs on it once per mode of config ``models`` (every stage alike):
 
 - ``pretrained``: no label used for training (the sheet has no train/val role);
@@ -45,12 +47,17 @@ SEGMENTERS = ["minkpanoptic", "classical"]
 TARGETS = ["results/segmentation_metrics.csv", "results/reid_metrics.csv", "results/metrics/tracking.csv"]
 
 
-def write_season(seed: int, preset: str, sessions: int, folder: Path) -> pd.DataFrame:
-    """Generate member ``seed`` at the pretraining's size (or tiny) and return its sheet."""
+def write_season(
+    seed: int, preset: str, sessions: int, folder: Path, row_length: float | None = None
+) -> pd.DataFrame:
+    """Generate member ``seed`` at the pretraining's size (or tiny, or ``row_length`` metres
+    long) and return its sheet."""
     pretrain = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())["pretrain"]
     overrides = {"n_sessions": sessions}
     if preset == "demo":
         preset, overrides = pretrain["preset"], {**pretrain["overrides"], **overrides}
+    if row_length is not None:
+        overrides["row_length"] = row_length
     return synth_sheet(
         folder, "--family-member", str(seed), "--family-role", "test", "--preset", preset,
         *(f"--set={k}={v}" for k, v in overrides.items()),
@@ -122,6 +129,10 @@ def summary(seg: pd.DataFrame, reid: pd.DataFrame, tracks: pd.DataFrame) -> pd.D
             for method in METHODS:
                 one = part[(part.instances == instances) & (part.method == method)]
                 row[f"{instances} {method}"] = level_mean_mf1(one)
+        # The truly new fruit of the scored pairs decide F1n: with a handful, one call moves it far.
+        truth = part[(part.instances == "ground_truth") & (part.method == METHODS[0])]
+        row["new fruit"] = int((truth.TN + truth.FM).sum())
+        row["fruit"] = int(truth[COUNT_COLUMNS].sum(axis=1).sum())
         pick = (tracks["mode"] == mode) & ((tracks["season"] == season) | (season == "pooled"))
         for method in METHODS:
             one = tracks[pick & (tracks.method == method)]
@@ -152,6 +163,8 @@ def main() -> None:
     parser.add_argument("--modes", nargs="+", choices=("pretrained", "finetune", "train"),
                         default=["pretrained", "finetune", "train"])  # fmt: skip
     parser.add_argument("--preset", choices=("demo", "tiny"), default="demo")
+    parser.add_argument("--row-length", type=float, help="row length in metres (default: the "
+                        "pretraining's row; tiny's with --preset tiny)")  # fmt: skip
     parser.add_argument("--workdir", type=Path, default=ROOT / "results" / "reid_family")
     parser.add_argument("--cores", type=int, default=2)
     args = parser.parse_args()
@@ -160,7 +173,7 @@ def main() -> None:
     parts: dict[str, list[pd.DataFrame]] = {"seg": [], "reid": [], "tracks": []}
     for seed in role_seeds("test", args.seasons):
         folder = args.workdir / f"{args.preset}-{seed}"
-        sheet = write_season(seed, args.preset, args.sessions, folder / "season")
+        sheet = write_season(seed, args.preset, args.sessions, folder / "season", args.row_length)
         scored = list(sheet.session[2:])  # what every mode scores: the sessions after the first pair
         for mode in args.modes:
             run_mode(sheet, mode, folder / mode, args.cores)
@@ -170,7 +183,10 @@ def main() -> None:
     table = summary(seg, reid, tracks)
     table.to_csv(args.workdir / "summary.csv", index=False)
     per_level(reid).to_csv(args.workdir / "levels.csv", index=False)
-    print_table("fruit PQ (%), scored sessions", table[["mode", "season", *(f"PQ {s}" for s in SEGMENTERS)]])
+    print_table(
+        "fruit PQ (%), scored sessions; ground-truth fruit and new fruit of the scored pairs",
+        table[["mode", "season", *(f"PQ {s}" for s in SEGMENTERS), "fruit", "new fruit"]],
+    )
     for instances in INSTANCES:
         what = "ground-truth fruit" if instances == "ground_truth" else f"{instances} fruit, mean over levels"
         columns = [f"{instances} {m}" for m in METHODS]

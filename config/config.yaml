@@ -125,6 +125,7 @@ segment:
         bandwidth: 1.5                  # mean shift, before the grid search on val
         bandwidth_grid: [1, 1.25, 1.5, 1.75, 2, 2.5]
         min_cluster_points: 10
+        turns: 2                        # views per tile (0° and 180° about the vertical), averaged
     paper:
       model:
         voxel_size: 0.0005
@@ -153,6 +154,7 @@ segment:
         bandwidth: 0.01                 # (m) the reference's bandwidth
         bandwidth_grid: [0.005, 0.0075, 0.01, 0.015, 0.02, 0.03]
         min_cluster_points: 5           # the reference's MIN_CLUSTER
+        turns: 1                        # the network once per tile, as the reference
     tiny:                               # for workflow tests: seconds, not a useful model
       model: {voxel_size: 0.01, channels: [8, 8, 8, 8, 8, 8, 8, 8, 8], offset_channels: [8], offset_hidden: 8}
       train: {epochs: 1, steps_per_epoch: 2, batch_size: 1, lr: 0.002, val_every: 1, ema_decay: 0}

@@ -199,6 +199,16 @@ def test_a_checkpoint_from_before_the_bandwidth_unit_clusters_in_metres():
     )
 
 
+def test_a_checkpoint_from_before_test_time_turns_runs_the_network_once():
+    # Its bandwidth was chosen on one view per tile; a checkpoint stores the turns it chose under.
+    checkpoint = train_segmenter(
+        [toy_row()], [], segment_config({**TINY, "infer": {**TINY["infer"], "turns": 2}})
+    ).checkpoint()
+    assert load_segmenter(checkpoint)[1].infer.turns == 2
+    assert checkpoint["config"]["infer"].pop("turns") == 2
+    assert load_segmenter(checkpoint)[1].infer.turns == 1
+
+
 def test_the_kept_weights_are_the_moving_average_of_every_step(monkeypatch):
     # Oracle: the parameters after each optimiser step, recorded, averaged by hand.
     import fruitpipe.segment.train as train_module

@@ -884,3 +884,13 @@ $defs:
             minimum: 1
             description: Smallest mean-shift cluster kept.
             default: 10
+          turns:
+            type: integer
+            minimum: 1
+            maximum: 8
+            description: >-
+              Views of each tile, turned by 360/turns degrees about the vertical axis, whose
+              fruit probabilities and centre offsets are averaged (1 - the network once, as the
+              reference). Validation, the bandwidth grid and inference all use it; it is stored
+              in the checkpoint with the bandwidth chosen under it.
+            default: 2

@@ -60,23 +60,41 @@ def row_tiles(xyz: np.ndarray, cfg: InferConfig) -> tuple[np.ndarray, list[Tile]
     return u, make_tiles(u, cfg.tile_width, cfg.tile_overlap)
 
 
+def turn_matrices(turns: int) -> list[np.ndarray]:
+    """Rotations about the vertical axis by ``k · 360° / turns``, k = 0 … turns - 1 (3 × 3)."""
+    angles = 2.0 * np.pi * np.arange(turns) / turns
+    cos, sin = np.round(np.cos(angles), 12), np.round(np.sin(angles), 12)
+    return [np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) for c, s in zip(cos, sin)]
+
+
 @torch.no_grad()
-def predict_tiles(net: PanopticNet, xyz: np.ndarray, rgb: np.ndarray, tiles: list[Tile]) -> list[TileOutput]:
-    """Run the network on every tile (centred like the training crops)."""
+def predict_tiles(
+    net: PanopticNet, xyz: np.ndarray, rgb: np.ndarray, tiles: list[Tile], turns: int = 1
+) -> list[TileOutput]:
+    """Run the network on every tile (centred like the training crops).
+
+    With ``turns`` > 1 the network also sees each tile turned about the vertical axis (views it
+    was trained on: yaw is an augmentation), and the fruit probability and the centre offsets,
+    turned back, are averaged over the views. A sparse network is not rotation invariant (the
+    voxel grid is not), so the views disagree where it is unsure; averaging them steadies the
+    predicted centres that mean shift clusters."""
     net.eval()
     outputs = []
+    rotations = turn_matrices(turns)
     for tile in tiles:
         pts = xyz[tile.points]
         if len(pts) == 0:
             outputs.append(TileOutput(tile, np.zeros(0, np.float32), np.zeros((0, 3)), np.zeros((0, 3))))
             continue
-        origin = bbox_middle(pts)
-        local = torch.from_numpy((pts - origin).astype(np.float32))
+        local = pts - bbox_middle(pts)
         colour = torch.from_numpy(rgb[tile.points].astype(np.float32) / 255.0)
-        logits, offsets = net(local, colour)
-        prob = torch.softmax(logits, dim=1)[:, 1].numpy()
-        centre = pts + offsets.numpy().astype(np.float64)
-        outputs.append(TileOutput(tile, prob.astype(np.float32), centre, pts))
+        prob = np.zeros(len(pts))
+        offset = np.zeros((len(pts), 3))
+        for rotation in rotations:
+            logits, offsets = net(torch.from_numpy((local @ rotation.T).astype(np.float32)), colour)
+            prob += torch.softmax(logits, dim=1)[:, 1].numpy()
+            offset += offsets.numpy().astype(np.float64) @ rotation
+        outputs.append(TileOutput(tile, (prob / turns).astype(np.float32), pts + offset / turns, pts))
     return outputs
 
 
@@ -172,7 +190,7 @@ def segment_row(
     """Instances of a whole row, with the time split between network and clustering."""
     u, tiles = row_tiles(xyz, cfg)
     start = time.perf_counter()
-    outputs = predict_tiles(net, xyz, rgb, tiles)
+    outputs = predict_tiles(net, xyz, rgb, tiles, cfg.turns)
     mid = time.perf_counter()
     scale = unit_metres(outputs, cfg)  # measured once, for the clustering and the report
     instance, confidence = cluster_and_stitch(u, outputs, bandwidth, cfg, scale)

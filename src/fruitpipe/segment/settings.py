@@ -57,6 +57,7 @@ class InferConfig:
     bandwidth_grid: list[float]
     bandwidth_unit: str  # "m", "centre_spread" or "centre_extent" (multiples of the row's; segment/infer.py)
     min_cluster_points: int
+    turns: int  # views per tile, turned about the vertical axis, whose outputs are averaged
 
     def __post_init__(self) -> None:
         if not 0 <= self.tile_overlap < self.tile_width:

@@ -95,6 +95,11 @@ def _score(
     return ev
 
 
+def _predict(net: PanopticNet, rows: list[_ValRow], cfg: SegmentConfig) -> list[list[TileOutput]]:
+    """The network's outputs on every val row's tiles, with the preset's test-time turns."""
+    return [predict_tiles(net, r.xyz, r.rgb, r.tiles, cfg.infer.turns) for r in rows]
+
+
 def _val_pq(
     rows: list[_ValRow],
     outputs: list[list[TileOutput]],
@@ -140,7 +145,7 @@ def train_segmenter(
     history = []
     if init is not None and val_rows:
         net.eval()
-        outputs = [predict_tiles(net, r.xyz, r.rgb, r.tiles) for r in val_rows]
+        outputs = _predict(net, val_rows, cfg)
         best_pq = _val_pq(val_rows, outputs, cfg, min_points, selection_bandwidth)
         best_epoch = 0
         history.append({"epoch": 0, "val_fruit_PQ": 100 * best_pq})
@@ -167,7 +172,7 @@ def train_segmenter(
         schedule.step()
         record = {"epoch": epoch + 1, **{k: float(np.mean([step[k] for step in losses])) for k in losses[0]}}
         if val_rows and ((epoch + 1) % tc.val_every == 0 or epoch + 1 == tc.epochs):
-            outputs = [predict_tiles(_module(scored), r.xyz, r.rgb, r.tiles) for r in val_rows]
+            outputs = _predict(_module(scored), val_rows, cfg)
             pq = _val_pq(val_rows, outputs, cfg, min_points, selection_bandwidth)
             record["val_fruit_PQ"] = 100 * pq
             if pq > best_pq:
@@ -218,7 +223,7 @@ def select_bandwidth(
 ) -> tuple[float, list[dict]]:
     """The bandwidth of ``cfg.infer.bandwidth_grid`` with the best val fruit PQ, and the grid's
     table (fruit PQ, SQ, RQ, average PQ and clustering time per bandwidth)."""
-    outputs = [predict_tiles(net, r.xyz, r.rgb, r.tiles) for r in val_rows]
+    outputs = _predict(net, val_rows, cfg)
     scales = [unit_metres(out, cfg.infer) for out in outputs]
     table = []
     for bw in cfg.infer.bandwidth_grid:
@@ -274,6 +279,8 @@ def load_segmenter(checkpoint: dict) -> tuple[PanopticNet, SegmentConfig, float]
     config = checkpoint["config"]
     if "bandwidth_unit" not in config["infer"]:  # written before the unit existed: metres
         config = {**config, "infer": {**config["infer"], "bandwidth_unit": "m"}}
+    if "turns" not in config["infer"]:  # before test-time turns: its bandwidth was chosen on one view
+        config = {**config, "infer": {**config["infer"], "turns": 1}}
     cfg = segment_config(config, "checkpoint config")
     net = PanopticNet(cfg.model)
     net.load_state_dict(checkpoint["state_dict"])
