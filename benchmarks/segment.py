@@ -53,7 +53,7 @@ def main() -> None:
     net_s, clu_s, net_cpu, clu_cpu = [], [], [], []
     for _ in range(args.repeats):
         t0, c0 = time.perf_counter(), time.process_time()
-        outputs = predict_tiles(net, points.xyz, points.rgb, tiles)
+        outputs = predict_tiles(net, points.xyz, points.rgb, tiles, cfg.infer.turns)
         t1, c1 = time.perf_counter(), time.process_time()
         cluster_and_stitch(u, outputs, bandwidth, cfg.infer)
         t2, c2 = time.perf_counter(), time.process_time()
@@ -63,11 +63,11 @@ def main() -> None:
         clu_cpu.append(c2 - c1)
     print(
         f"inference on {args.points}: {n} points, {len(tiles)} tiles, "
-        f"bandwidth {bandwidth_text(bandwidth, cfg.infer.bandwidth_unit)}"
+        f"bandwidth {bandwidth_text(bandwidth, cfg.infer.bandwidth_unit)}, {cfg.infer.turns} view(s) per tile"
     )
     print(
         f"  network    {min(net_s) * per:.3f} s per 100k points wall, {min(net_cpu) * per:.3f} s CPU "
-        f"(paper, TITAN RTX GPU: 0.1 s; wall ratio {min(net_s) * per / 0.1:.1f}x)"
+        f"(paper, TITAN RTX GPU, one view: 0.1 s; wall ratio {min(net_s) * per / 0.1:.1f}x)"
     )
     print(
         f"  clustering {min(clu_s) * per:.3f} s per 100k points wall, {min(clu_cpu) * per:.3f} s CPU "
