@@ -1,5 +1,7 @@
 """Network, loss, crops/augmentation and training on a toy row (tiny model, few steps)."""
 
+from dataclasses import asdict
+
 import numpy as np
 import pytest
 import torch
@@ -19,7 +21,7 @@ from fruitpipe.segment.infer import segment_row
 from fruitpipe.segment.loss import LossWeights, lovasz_softmax, segmentation_loss
 from fruitpipe.segment.model import ModelConfig, PanopticNet
 from fruitpipe.segment.settings import SegmentConfig, segment_config
-from fruitpipe.segment.train import load_checkpoint, load_segmenter, train_segmenter
+from fruitpipe.segment.train import load_checkpoint, load_segmenter, reselect_bandwidth, train_segmenter
 
 
 def toy_row(seed=0, length=0.6, n_fruit=8):
@@ -205,6 +207,10 @@ def test_a_checkpoint_from_before_test_time_turns_runs_the_network_once():
         [toy_row()], [], segment_config({**TINY, "infer": {**TINY["infer"], "turns": 2}})
     ).checkpoint()
     assert load_segmenter(checkpoint)[1].infer.turns == 2
+    one_view, _ = reselect_bandwidth(
+        checkpoint, [toy_row()], {**asdict(segment_config(TINY).infer), "turns": 1}
+    )
+    assert load_segmenter(one_view)[1].infer.turns == 1  # `segment bandwidth` chooses the views anew
     assert checkpoint["config"]["infer"].pop("turns") == 2
     assert load_segmenter(checkpoint)[1].infer.turns == 1
 

@@ -891,6 +891,7 @@ $defs:
             description: >-
               Views of each tile, turned by 360/turns degrees about the vertical axis, whose
               fruit probabilities and centre offsets are averaged (1 - the network once, as the
-              reference). Validation, the bandwidth grid and inference all use it; it is stored
-              in the checkpoint with the bandwidth chosen under it.
+              reference). Training's validation and bandwidth grid use it, and the checkpoint
+              stores it with the bandwidth chosen under it: inference runs a checkpoint with its
+              own turns.
             default: 2

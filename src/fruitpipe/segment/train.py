@@ -252,16 +252,17 @@ def reselect_bandwidth(
     checkpoint: dict, val: list[PointTable], infer: dict, min_points: int = 20
 ) -> tuple[dict, list[dict]]:
     """The checkpoint with its weights unchanged and its bandwidth chosen anew on ``val`` in the
-    unit and grid of ``infer`` (a preset's ``infer`` block): a trained network adopts a new unit
-    without training. Returns the new checkpoint (the same for the same inputs, byte for byte
-    once saved: its table leaves out the clustering times) and the grid's table."""
+    unit, grid and test-time turns of ``infer`` (a preset's ``infer`` block): a trained network
+    adopts a new unit or number of views without training. Returns the new checkpoint (the same
+    for the same inputs, byte for byte once saved: its table leaves out the clustering times) and
+    the grid's table."""
     from fruitpipe.segment.settings import segment_config
 
     net, cfg, _ = load_segmenter(checkpoint)
     config = to_dict(cfg)
     config["infer"] = {
         **config["infer"],
-        **{k: infer[k] for k in ("bandwidth_unit", "bandwidth", "bandwidth_grid")},
+        **{k: infer[k] for k in ("bandwidth_unit", "bandwidth", "bandwidth_grid", "turns")},
     }
     cfg = segment_config(config, "segment infer")
     bandwidth, table = select_bandwidth(net, _val_rows(val, cfg), cfg, min_points)
