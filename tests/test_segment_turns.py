@@ -52,8 +52,8 @@ def test_the_views_are_turned_back_and_averaged():
     assert twice.centre == pytest.approx(xyz - local / 2 + [0, 0, c], abs=1e-6)
     assert np.array_equal(twice.xyz, xyz)
 
-    # Four turns: the 90 and 270 degree views cancel (a, b) again, and x's logit averages to
-    # (x + y - x - y) / 4 of a sigmoid each: the mean of sigmoid(x), sigmoid(y), sigmoid(-x), sigmoid(-y).
+    # Four turns: the 90 and 270 degree views see (-y, x, z) and (y, -x, z), so they cancel (a, b)
+    # again, and the probability is the mean of sigmoid(x), sigmoid(-y), sigmoid(-x), sigmoid(y): 1/2.
     (four,) = predict_tiles(LocalFunction(), xyz, rgb, tiles, turns=4)
     assert four.fruit_prob == pytest.approx(np.full(40, 0.5), abs=1e-6)
     assert four.centre == pytest.approx(xyz - local / 2 + [0, 0, c], abs=1e-6)
