@@ -21,7 +21,13 @@ from fruitpipe.segment.infer import segment_row
 from fruitpipe.segment.loss import LossWeights, lovasz_softmax, segmentation_loss
 from fruitpipe.segment.model import ModelConfig, PanopticNet
 from fruitpipe.segment.settings import SegmentConfig, segment_config
-from fruitpipe.segment.train import load_checkpoint, load_segmenter, reselect_bandwidth, train_segmenter
+from fruitpipe.segment.train import (
+    inherited_bandwidth,
+    load_checkpoint,
+    load_segmenter,
+    reselect_bandwidth,
+    train_segmenter,
+)
 
 
 def toy_row(seed=0, length=0.6, n_fruit=8):
@@ -282,3 +288,14 @@ def test_fine_tuning_scores_and_keeps_the_shipped_bandwidth():
     # Without a bandwidth of its own (another unit), the start is scored at the preset's.
     plain = train_segmenter([table], [table], cfg, init=start.state_dict)
     assert plain.history[0]["val_fruit_PQ"] == pytest.approx(per_bandwidth[cfg.infer.bandwidth])
+
+
+@pytest.mark.parametrize(
+    ("unit", "turns", "inherited"), [("m", 2, True), ("m", 1, False), ("centre_extent", 2, False)]
+)
+def test_fine_tuning_inherits_a_bandwidth_only_chosen_in_the_same_unit_and_views(unit, turns, inherited):
+    # A bandwidth chosen on two views does not carry to one view, nor one in metres to extents.
+    start = segment_config({**TINY, "infer": {**TINY["infer"], "turns": 2}})
+    grid = {"bandwidth": 1.5, "bandwidth_grid": [1.0, 1.5]} if unit == "centre_extent" else {}
+    now = segment_config({**TINY, "infer": {**TINY["infer"], "bandwidth_unit": unit, "turns": turns, **grid}})
+    assert inherited_bandwidth("shipped.pt", start, 0.02, now) == (0.02 if inherited else None)

@@ -203,6 +203,29 @@ def train_segmenter(
     )
 
 
+def inherited_bandwidth(
+    path: str, start_cfg: SegmentConfig, start_bandwidth: float, cfg: SegmentConfig
+) -> float | None:
+    """The start model's bandwidth, for fine-tuning to score at and keep, or None.
+
+    A bandwidth was chosen for one unit and one number of test-time turns: averaging views draws
+    a fruit's predicted centres together, so the best bandwidth moves with them. When the
+    preset differs in either, fine-tuning selects at the preset's bandwidth instead."""
+    start, now = start_cfg.infer, cfg.infer
+    if (start.bandwidth_unit, start.turns) == (now.bandwidth_unit, now.turns):
+        return start_bandwidth
+    log.info(
+        "%s clusters in %s with %d turn(s), the preset in %s with %d: fine-tuning selects at the"
+        " preset's bandwidth",
+        path,
+        start.bandwidth_unit,
+        start.turns,
+        now.bandwidth_unit,
+        now.turns,
+    )
+    return None
+
+
 def _averaged(net: PanopticNet, decay: float) -> torch.nn.Module:
     """The model whose weights are scored and kept: ``net`` itself, or its moving average."""
     if decay == 0:

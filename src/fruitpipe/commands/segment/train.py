@@ -32,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.log import log, timed
     from fruitpipe.segment.predictions import labelled_points
     from fruitpipe.segment.settings import bandwidth_text, segment_config, select_preset
-    from fruitpipe.segment.train import check_fits, load_checkpoint, train_segmenter
+    from fruitpipe.segment.train import check_fits, inherited_bandwidth, load_checkpoint, train_segmenter
     from fruitpipe.settings import read_settings
     from fruitpipe.torch_setup import configure_torch, save_torch
 
@@ -46,15 +46,7 @@ def run(args: argparse.Namespace) -> int:
         start, start_cfg, start_bandwidth = load_checkpoint(args.init)
         check_fits(args.init, start_cfg, preset["model"], f"segment.presets.{name}.model", whole=True)
         init = start.state_dict()
-        if start_cfg.infer.bandwidth_unit == cfg.infer.bandwidth_unit:
-            init_bandwidth = start_bandwidth
-        else:
-            log.info(
-                "%s clusters in %s, the preset in %s: fine-tuning selects at the preset's bandwidth",
-                args.init,
-                start_cfg.infer.bandwidth_unit,
-                cfg.infer.bandwidth_unit,
-            )
+        init_bandwidth = inherited_bandwidth(args.init, start_cfg, start_bandwidth, cfg)
     train = [labelled_points(p) for p in args.train]
     val = [labelled_points(p) for p in args.val]
     with timed(f"training on {len(train)} session(s), validating on {len(val)}"):
