@@ -103,6 +103,7 @@ segment:
         channels: [16, 16, 32, 48, 64, 64, 48, 32, 32]   # stem, 4 encoder, 4 decoder stages
         offset_channels: [32, 32, 16]   # the offset head's three k3 conv layers
         offset_hidden: 16
+        position: voxel                 # the point's place in its voxel, not in the tile (docs/segmentation.md)
       train:
         epochs: 16
         steps_per_epoch: 12
@@ -132,6 +133,7 @@ segment:
         channels: [32, 32, 64, 128, 256, 256, 128, 96, 96]
         offset_channels: [96, 64, 32]
         offset_hidden: 32
+        position: tile                  # the tile-centred xyz, as the reference
       train:                            # the reference's MAX_EPOCH 100, BATCH_SIZE 2, LR 0.02
         epochs: 100
         steps_per_epoch: 200

@@ -299,3 +299,22 @@ def test_fine_tuning_inherits_a_bandwidth_only_chosen_in_the_same_unit_and_views
     grid = {"bandwidth": 1.5, "bandwidth_grid": [1.0, 1.5]} if unit == "centre_extent" else {}
     now = segment_config({**TINY, "infer": {**TINY["infer"], "bandwidth_unit": unit, "turns": turns, **grid}})
     assert inherited_bandwidth("shipped.pt", start, 0.02, now) == (0.02 if inherited else None)
+
+
+@pytest.mark.parametrize("position", ["voxel", "tile"])
+def test_a_voxel_positioned_network_answers_the_same_wherever_the_row_stands(position):
+    # Moved by whole voxels of the coarsest stage (16 of the finest: four stride-2 stages), a tile
+    # holds the same points in the same voxels at every stage: with `voxel` the network sees
+    # the same input, with `tile` (the reference) its xyz features change.
+    model = {**TINY["model"], "voxel_size": 0.25, "position": position}
+    net = PanopticNet(segment_config({**TINY, "model": model}).model).eval()
+    rng = np.random.default_rng(0)
+    xyz = torch.from_numpy(rng.integers(-512, 512, (300, 3)) / 1024.0).float()  # exact in float32
+    rgb = torch.rand(300, 3, generator=torch.Generator().manual_seed(0))
+    shift = torch.tensor([4.0, -8.0, 12.0])  # whole coarsest voxels (16 × 0.25 m)
+    with torch.no_grad():
+        (logits, offsets), (moved_logits, moved_offsets) = net(xyz, rgb), net(xyz + shift, rgb)
+    same = torch.allclose(logits, moved_logits, atol=1e-6) and torch.allclose(
+        offsets, moved_offsets, atol=1e-6
+    )
+    assert same == (position == "voxel")

@@ -745,6 +745,10 @@ $defs:
             type: integer
             minimum: 1
             default: 16
+          position:
+            description: "Where in space the network is told a point is: tile (its tile-centred xyz, as the reference; the network can learn how high fruit hang in a tile, which moves with the scan's extent) or voxel (only its place inside its voxel, in voxel units: the same wherever the row stands)."
+            enum: [tile, voxel]
+            default: voxel
       train:
         description: "AdamW, lr = lr0 * lr_decay^epoch, gradient clipping, checkpoint by val fruit PQ."
         type: object

@@ -1,9 +1,15 @@
 """The MinkPanoptic-style network: a sparse U-Net with a semantic and an offset head.
 
-Input per point: RGB in [0, 1] and the tile-centred (augmented) xyz in metres; points are
-voxelized, the U-Net runs on voxels, and both heads return per-point results (the offset
-head concatenates each point's own xyz before its MLP, so points sharing a voxel still get
-their own offsets).
+Input per point: RGB in [0, 1] and its position; points are voxelized, the U-Net runs on
+voxels, and both heads return per-point results (the offset head concatenates each point's own
+position before its MLP, so points sharing a voxel still get their own offsets).
+
+The position is ``model.position``: ``tile``, the tile-centred (augmented) xyz in metres, as
+the reference; or ``voxel``, the point's place inside its voxel in voxel units, [0, 1)³. With
+``tile`` the network learns how high above a tile's middle fruit hang, and that moves with
+whatever else the scan holds: cropping the floor off a held-out season's scans took its fruit
+PQ from 59.9 to 17.7 (docs/experiments.md). ``voxel`` leaves the network only colour and shape,
+the same wherever the row stands.
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ class ModelConfig:
     channels: list[int]
     offset_channels: list[int]
     offset_hidden: int
+    position: str
 
     def __post_init__(self) -> None:
         if len(self.channels) != 9:
@@ -38,6 +45,8 @@ class ModelConfig:
             )
         if len(self.offset_channels) < 1:
             raise ValueError("segment model offset_channels must not be empty")
+        if self.position not in ("tile", "voxel"):
+            raise ValueError(f"segment model position must be tile or voxel, got {self.position!r}")
 
 
 def _down(cin: int, cout: int) -> nn.Module:
@@ -102,7 +111,8 @@ class PanopticNet(nn.Module):
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Per-point ``(logits (N, 2), offsets (N, 3))`` for tile-centred ``xyz`` (metres) and
         ``rgb`` in [0, 1]; ``batch`` gives each point's sample index."""
-        feats = torch.cat([rgb, xyz], dim=1)
+        position = self.position_features(xyz)
+        feats = torch.cat([rgb, position], dim=1)
         x, inverse = voxelize(xyz, feats, self.cfg.voxel_size, batch)
         x = self.stem(x)
         skips = [x]
@@ -113,5 +123,12 @@ class PanopticNet(nn.Module):
             x = stage(x, skips[3 - j])
         logits = devoxelize(self.semantic(x).feats, inverse)
         point_feats = devoxelize(self.offset_convs(x).feats, inverse)
-        offsets = self.offset_mlp(torch.cat([point_feats, xyz], dim=1))
+        offsets = self.offset_mlp(torch.cat([point_feats, position], dim=1))
         return logits, offsets
+
+    def position_features(self, xyz: torch.Tensor) -> torch.Tensor:
+        """Each point's position as the network sees it (``model.position``)."""
+        if self.cfg.position == "tile":
+            return xyz
+        cells = xyz / self.cfg.voxel_size
+        return cells - torch.floor(cells)

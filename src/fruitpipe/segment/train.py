@@ -305,6 +305,8 @@ def load_segmenter(checkpoint: dict) -> tuple[PanopticNet, SegmentConfig, float]
         config = {**config, "infer": {**config["infer"], "bandwidth_unit": "m"}}
     if "turns" not in config["infer"]:  # before test-time turns: its bandwidth was chosen on one view
         config = {**config, "infer": {**config["infer"], "turns": 1}}
+    if "position" not in config["model"]:  # before the choice: the tile-centred xyz
+        config = {**config, "model": {**config["model"], "position": "tile"}}
     cfg = segment_config(config, "checkpoint config")
     net = PanopticNet(cfg.model)
     net.load_state_dict(checkpoint["state_dict"])
