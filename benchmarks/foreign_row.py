@@ -191,8 +191,8 @@ def scan(surfaces: list[Surface], length: float, rng: np.random.Generator) -> Su
     part = np.concatenate([s.part for s in surfaces])
     step = np.radians(rng.uniform(0.06, 0.18))
     distance, height = rng.uniform(0.7, 1.4), rng.uniform(1.2, 2.0)
-    positions = [np.array([x, side * distance, height])
-                 for side in (-1.0, 1.0) for x in rng.uniform(0, length, int(rng.integers(1, 3)))]  # fmt: skip
+    along = [rng.uniform(0, length, int(rng.integers(1, 3))) for _ in range(2)]
+    positions = [np.array([x, side * distance, height]) for side, xs in zip((-1.0, 1.0), along) for x in xs]
     noise = rng.uniform(0.0003, 0.0015)
     kept = []
     for origin in positions:
