@@ -17,7 +17,8 @@ another way, sharing no geometry, colour or scanner code with ``fruitpipe.synth`
 Per row, the draws below come from the row's seed (documented ranges; not the family's).
 Scored as the workflow scores (the evaluator of ``fruitpipe segment evaluate``, fruit with at
 least ``segment.evaluate.min_points`` points), with the shipped model and its own turns and
-bandwidth. Prints per row: points, fruit, predicted segments, fruit PQ / SQ / RQ.
+bandwidth. Prints per row: points, fruit, predicted segments, fruit PQ / SQ / RQ, and the
+share of the leaf and stem points the segmenter calls fruit.
 """
 
 from __future__ import annotations
@@ -49,7 +50,8 @@ class Surface:
     part: np.ndarray
 
 
-def _disc_samples(area: float, rng: np.random.Generator) -> int:
+def _samples(area: float) -> int:
+    """How many samples cover ``area`` (m²) at ``SAMPLING``."""
     return max(int(area / SAMPLING**2), 8)
 
 
@@ -71,7 +73,7 @@ def gutter(length: float, height: float, width: float, depth: float, rng: np.ran
                            (width / 2, width / 2, height - depth, height),
                            (-width / 2, width / 2, height, height)):  # fmt: skip
         span = max(abs(y1 - y0), abs(z1 - z0))
-        n = _disc_samples(length * span, rng)
+        n = _samples(length * span)
         s = rng.random(n)
         xyz = np.stack([rng.uniform(0, length, n), y0 + s * (y1 - y0), z0 + s * (z1 - z0)], axis=1)
         parts.append(xyz)
@@ -85,7 +87,7 @@ def gutter(length: float, height: float, width: float, depth: float, rng: np.ran
 def leaflet(base: np.ndarray, direction: np.ndarray, length: float, width: float, fold: float,
             colour: np.ndarray, rng: np.random.Generator) -> Surface:  # fmt: skip
     """A folded ellipse: its midrib along ``direction``, its halves raised by ``fold`` radians."""
-    n = _disc_samples(np.pi * length * width / 4, rng)
+    n = _samples(np.pi * length * width / 4)
     r, phi = np.sqrt(rng.random(n)), rng.uniform(0, 2 * np.pi, n)
     a, b = 0.5 * length * (1 + r * np.cos(phi)), 0.5 * width * r * np.sin(phi)
     frame = _frame(direction)
@@ -101,7 +103,7 @@ def fruit(tip_top: np.ndarray, axis: np.ndarray, radius: float, length: float, r
     """A strawberry hanging from ``tip_top`` along ``axis``, with its calyx and no pedicel."""
     shape_a, taper = rng.uniform(0.35, 0.7), rng.uniform(0.1, 0.45)
     area = 2.2 * np.pi * radius * length
-    n = _disc_samples(area, rng)
+    n = _samples(area)
     t = rng.beta(1.2, 1.2, n)
     r = radius * np.sin(np.pi * np.clip(t, 1e-3, 1)) ** shape_a * (1 - taper * t)
     theta = rng.uniform(0, 2 * np.pi, n)
@@ -115,7 +117,7 @@ def fruit(tip_top: np.ndarray, axis: np.ndarray, radius: float, length: float, r
     seeds = rng.random(n) < 0.06
     rgb[seeds] = rgb[seeds] * 0.55 + np.array([0.25, 0.2, 0.05])
     body = Surface(xyz, rgb, np.full(n, instance, dtype=np.int64), np.full(n, 4))
-    calyx_n = _disc_samples(np.pi * (1.3 * radius) ** 2, rng)
+    calyx_n = _samples(np.pi * (1.3 * radius) ** 2)
     rr, pp = 1.3 * radius * np.sqrt(rng.random(calyx_n)), rng.uniform(0, 2 * np.pi, calyx_n)
     calyx_local = np.stack([rr * np.cos(pp), rr * np.sin(pp), -0.002 + 0.15 * rr], axis=1)
     calyx = Surface(tip_top + calyx_local @ frame.T, np.tile([0.2, 0.42, 0.12], (calyx_n, 1)),
@@ -127,7 +129,7 @@ def stem(start: np.ndarray, end: np.ndarray, sag: float, radius: float, colour: 
          rng: np.random.Generator) -> Surface:  # fmt: skip
     """A thin curved stem (petiole, pedicel) from ``start`` to ``end``, bowed up by ``sag``."""
     length = float(np.linalg.norm(end - start))
-    n = _disc_samples(2 * np.pi * radius * length, rng)
+    n = _samples(2 * np.pi * radius * length)
     s = rng.random(n)[:, None]
     mid = (start + end) / 2 + np.array([0.0, 0.0, sag])
     centre = (1 - s) ** 2 * start + 2 * s * (1 - s) * mid + s**2 * end
@@ -229,7 +231,7 @@ def main() -> None:
     print(
         f"model {args.model}: {cfg.infer.turns} turn(s), bandwidth {bandwidth:g} ({cfg.infer.bandwidth_unit})"
     )
-    print("seed  points  fruit  segments   PQ    SQ    RQ   seconds")
+    print("seed  points  fruit  segments   PQ    SQ    RQ   seconds  leaf / stem points called fruit")
     pooled = PanopticEvaluator(min_points=min_points)
     for seed in range(args.first_seed, args.first_seed + args.rows):
         rng = np.random.default_rng(seed)
@@ -241,12 +243,14 @@ def main() -> None:
         evaluator = PanopticEvaluator(min_points=min_points)
         for e in (evaluator, pooled):
             e.add(row.instance, pred.instance)
-        ids, counts = np.unique(row.instance[row.instance > 0], return_counts=True)
+        _, counts = np.unique(row.instance[row.instance > 0], return_counts=True)
         fruit_n = int((counts >= min_points).sum())
         segments = len(np.unique(pred.instance[pred.instance > 0]))
         s = evaluator.scores()["fruit"]
-        print(f"{seed:4d} {len(row.xyz):7d} {fruit_n:6d} {segments:9d} {100 * s.pq:5.1f} {100 * s.sq:5.1f}"
-              f" {100 * s.rq:5.1f} {seconds:8.1f}", flush=True)  # fmt: skip
+        called = [100 * (pred.instance[row.part == PARTS.index(p)] > 0).mean() for p in ("leaf", "stem")]
+        scores = f"{100 * s.pq:5.1f} {100 * s.sq:5.1f} {100 * s.rq:5.1f}"
+        print(f"{seed:4d} {len(row.xyz):7d} {fruit_n:6d} {segments:9d} {scores} {seconds:8.1f}"
+              f"  {called[0]:.0f} % / {called[1]:.0f} %", flush=True)  # fmt: skip
     s = pooled.scores()["fruit"]
     print(f"pooled fruit PQ {100 * s.pq:.1f} (SQ {100 * s.sq:.1f}, RQ {100 * s.rq:.1f})")
 
