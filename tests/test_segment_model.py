@@ -318,3 +318,23 @@ def test_a_voxel_positioned_network_answers_the_same_wherever_the_row_stands(pos
         offsets, moved_offsets, atol=1e-6
     )
     assert same == (position == "voxel")
+
+
+def test_a_checkpoint_from_before_the_position_choice_reads_as_tile_and_is_not_fine_tuned_as_voxel():
+    from fruitpipe.segment.train import check_fits
+
+    checkpoint = train_segmenter(
+        [toy_row()], [], segment_config({**TINY, "train": {**TINY["train"], "epochs": 1}})
+    )
+    checkpoint = checkpoint.checkpoint()
+    assert checkpoint["config"]["model"].pop("position") == "voxel"  # the schema's default
+    _, cfg, _ = load_segmenter(checkpoint)
+    assert cfg.model.position == "tile"
+    check_fits("old.pt", cfg, {**TINY["model"], "position": "tile"}, "segment.presets.tiny.model", whole=True)
+    with pytest.raises(
+        FruitpipeError,
+        match="old.pt: model position tile, but config segment.presets.tiny.model.position is voxel",
+    ):
+        check_fits(
+            "old.pt", cfg, {**TINY["model"], "position": "voxel"}, "segment.presets.tiny.model", whole=True
+        )
