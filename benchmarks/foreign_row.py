@@ -1,6 +1,6 @@
 """The shipped segmenter on strawberry rows drawn by a second, independent generator.
 
-usage: python benchmarks/foreign_row.py [--rows 6] [--row-length 1.0] [--first-seed 0]
+usage: python benchmarks/foreign_row.py [--rows 6] [--row-length 1.0] [--first-seed 0] [--leaf-rise R]
 
 Every figure of the season family (docs/synth.md) is measured on rows of one generator, and a
 network can learn a generator's habits rather than strawberries. This script builds rows
@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from fruitpipe.errors import FruitpipeError
 from fruitpipe.metrics.panoptic import PanopticEvaluator
 from fruitpipe.segment.infer import segment_row
 from fruitpipe.segment.train import load_checkpoint
@@ -224,10 +225,18 @@ def main() -> None:
     parser.add_argument("--row-length", type=float, default=1.0)
     parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument("--model", default=str(ROOT / "models" / "segmenter.pt"))
+    parser.add_argument("--leaf-rise", type=float, help="every row's leaf_rise instead of its draw "
+                        "(the other draws stay the row's)")  # fmt: skip
     args = parser.parse_args()
+    if args.rows < 1 or args.row_length <= 0:
+        parser.error("--rows must be at least 1 and --row-length positive")
+    fixed = {} if args.leaf_rise is None else {"leaf_rise": args.leaf_rise}
     config = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
     min_points = config["segment"]["evaluate"]["min_points"]
-    net, cfg, bandwidth = load_checkpoint(args.model)
+    try:
+        net, cfg, bandwidth = load_checkpoint(args.model)
+    except FruitpipeError as error:
+        parser.error(str(error))
     print(
         f"model {args.model}: {cfg.infer.turns} turn(s), bandwidth {bandwidth:g} ({cfg.infer.bandwidth_unit})"
     )
@@ -235,7 +244,7 @@ def main() -> None:
     pooled = PanopticEvaluator(min_points=min_points)
     for seed in range(args.first_seed, args.first_seed + args.rows):
         rng = np.random.default_rng(seed)
-        surfaces, _ = plant_row(args.row_length, rng)
+        surfaces, _ = plant_row(args.row_length, rng, **fixed)
         row = scan(surfaces, args.row_length, rng)
         start = time.perf_counter()
         pred = segment_row(net, row.xyz, row.rgb, cfg.infer, bandwidth)
