@@ -154,6 +154,24 @@ def test_no_fruit_interpenetrates_another_or_the_gutter():
     assert touching > 10  # fruit often touch each other
 
 
+def test_leaflet_roll_twists_the_blades_and_nothing_else():
+    def blades(roll: float):
+        scenes = simulate(make_params("tiny", {"leaflet_roll_deg": roll}), np.random.default_rng(5))
+        frames = np.array([frame for leaf in scenes[0].leaves for _, frame, *_ in leaf.leaflets])
+        return scenes, frames
+
+    flat_scenes, flat = blades(0.0)
+    twisted_scenes, twisted = blades(70.0)
+    assert np.abs(flat[:, 1, 2]).max() < 1e-12  # untwisted: every blade's lateral axis is level
+    tilt = np.degrees(np.arcsin(np.abs(twisted[:, 1, 2])))
+    assert tilt.max() > 50 and np.median(tilt) > 15  # twisted: up to near edge-on, per leaflet
+    gram = np.einsum("nij,nkj->nik", twisted, twisted)
+    np.testing.assert_allclose(gram, np.broadcast_to(np.eye(3), gram.shape), atol=1e-9)  # still a frame
+    np.testing.assert_array_equal(flat[:, 0], twisted[:, 0])  # same midribs, same leaves ...
+    for a, b in zip(flat_scenes, twisted_scenes):  # ... and the same fruit, week by week
+        np.testing.assert_array_equal([f.calyx for f in a.fruits], [f.calyx for f in b.fruits])
+
+
 def test_harvest_and_new_fruit_rates():
     params = make_params("demo", {"row_length": 1.0})
     new_rates, counts = [], []

@@ -60,6 +60,7 @@ properties:
           enum: [n_sessions, start_date, days_between_sessions, roles, formats, row_length, plant_spacing,
                  gutter_width, gutter_depth, gutter_height, floor_half_width, leaves_per_plant,
                  leaflet_length, leaflet_width_ratio, petiole_length, leaf_elevation_deg, leaf_droop,
+                 leaflet_cup, leaflet_roll_deg,
                  leaf_colour, old_leaf_fraction, runners_per_plant, flowers_per_truss, fruit_per_metre,
                  trusses_per_plant, fruit_radius, fruit_elongation, fruit_irregularity, ripe_colour,
                  overripe_colour, pedicel_length, cluster_pull, growth_per_week, growth_speed,

@@ -199,6 +199,9 @@ DRAWS: tuple[Draw, ...] = (
     _uniform("mixed_pixel_fraction", 0.1, 0.4, "mixed pixels at depth edges"),
     _log_uniform("position_error_m", 0.0002, 0.0012, "how well the positions of a session are registered"),
     _log_uniform("position_error_deg", 0.002, 0.01, "... in rotation"),
+    # --- leaves again (drawn last, so that adding them left every earlier draw as it was)
+    _uniform("leaflet_roll_deg", 0.0, 80.0, "leaflets twisted about the midrib, up to edge-on: habit, heat"),
+    _uniform("leaflet_cup", 5.0, 30.0, "leaflets flat to folded along the midrib: cultivar, water stress"),
 )
 
 

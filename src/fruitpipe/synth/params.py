@@ -40,6 +40,8 @@ class SynthParams:
     petiole_length: tuple[float, float] = (0.08, 0.20)
     leaf_elevation_deg: tuple[float, float] = (30.0, 75.0)  # petiole angle above the horizontal
     leaf_droop: tuple[float, float] = (2.0, 9.0)  # curvature of a leaflet along its midrib (1/m)
+    leaflet_cup: float = 10.0  # largest curvature across a leaflet (1/m, per leaf uniform ±)
+    leaflet_roll_deg: float = 0.0  # largest twist of a leaflet about its midrib (per leaflet uniform ±)
     leaf_colour: tuple[float, float, float] = (0.14, 0.40, 0.10)  # albedo of a young leaf's upper side
     old_leaf_fraction: float = 0.1  # share of leaves that are old (yellow or red-brown)
     runners_per_plant: float = 0.4
@@ -135,6 +137,8 @@ class SynthParams:
             problems.append("leaf_colour, ripe_colour and overripe_colour must be three values in [0, 1]")
         if not 0 <= self.old_leaf_fraction <= 1:
             problems.append("old_leaf_fraction must be in [0, 1]")
+        if self.leaflet_cup < 0 or not 0 <= self.leaflet_roll_deg <= 90:
+            problems.append("leaflet_cup must be >= 0 and leaflet_roll_deg in [0, 90]")
         if self.leaflet_width_ratio <= 0 or self.fruit_irregularity < 0:
             problems.append("leaflet_width_ratio must be > 0 and fruit_irregularity >= 0")
         if self.misalign_translation_m < 0 or not 0 <= self.misalign_rotation_deg <= 180:

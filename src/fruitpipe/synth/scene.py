@@ -98,6 +98,7 @@ class Leaf:
     droop: float
     cup: float
     colour: tuple[tuple[float, float, float], tuple[float, float, float]]
+    rolls: tuple[float, float, float]  # twist of each leaflet about its midrib (radians)
 
 
 @dataclass
@@ -153,6 +154,9 @@ class Row:
     def __init__(self, params: SynthParams, rng: np.random.Generator):
         self.p = params
         self.rng = rng
+        # Leaflet twists come from a stream of their own, so a row without twist (the demo) draws
+        # exactly what it drew before twists existed.
+        self.roll_rng = rng.spawn(1)[0]
         n_plants = max(1, int(round(params.row_length / params.plant_spacing)))
         xs = (np.arange(n_plants) + 0.5) * (params.row_length / n_plants)
         self.crowns = [
@@ -262,8 +266,9 @@ class Row:
             np.deg2rad(rng.uniform(-5, 40)),
             rng.uniform(*p.leaflet_length),
             rng.uniform(*p.leaf_droop),
-            rng.uniform(-10.0, 10.0),
+            rng.uniform(-p.leaflet_cup, p.leaflet_cup),
             (front, back),
+            tuple(np.deg2rad(self.roll_rng.uniform(-p.leaflet_roll_deg, p.leaflet_roll_deg, 3))),
         )
 
     def _flower_offset(self, side: int) -> np.ndarray:
@@ -406,11 +411,14 @@ class Row:
         petiole = bezier(crown, ctrl, end, 8)
         tilt = leaf.blade_tilt + rng.normal(0, jitter)
         leaflets = []
-        for turn, scale in ((0.0, 1.0), (np.deg2rad(55), 0.85), (np.deg2rad(-55), 0.85)):
+        turns = ((0.0, 1.0), (np.deg2rad(55), 0.85), (np.deg2rad(-55), 0.85))
+        for (turn, scale), roll in zip(turns, leaf.rolls):
             mid = rotation_about([0, 0, 1], az + turn) @ np.array([1.0, 0.0, 0.0])
             mid = rotation_about(np.cross(mid, [0, 0, 1]), -tilt) @ mid
-            lateral = _unit(np.cross([0, 0, 1], mid))
-            up = np.cross(mid, lateral)
+            flat = _unit(np.cross([0, 0, 1], mid))
+            normal = np.cross(mid, flat)
+            lateral = np.cos(roll) * flat + np.sin(roll) * normal
+            up = np.cos(roll) * normal - np.sin(roll) * flat
             frame = np.stack([mid, lateral, up])
             length = leaf.leaflet_length * scale
             leaflets.append((end, frame, length, p.leaflet_width_ratio * length, leaf.droop, leaf.cup))
