@@ -206,8 +206,8 @@ models:
 pretrain:
   preset: demo            # synth preset the members are drawn at
   overrides: {row_length: 1.0}  # on every member: a 1 m row, minutes per season
-  train_members: [100001, 100002, 100003, 100004]  # family seeds, role train
-  tune_members: [200001]  # family seeds, role tune: checkpoint, bandwidth and threshold selection
+  train_members: [100001, 100002, 100003, 100004, 100005, 100006, 100007, 100008]  # family seeds, role train
+  tune_members: [200001, 200002]  # family seeds, role tune: checkpoint, bandwidth and rule selection
   segment_epochs: 48      # the segmenter's epochs (the segment preset's other knobs apply)
   matcher_steps: 300      # the matcher's steps (the matcher section's other knobs apply)
   tied_pairs: false       # true: the matcher also learns on the new segmenter's fruit, tied to ground truth ...

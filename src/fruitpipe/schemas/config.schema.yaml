@@ -665,13 +665,13 @@ properties:
         type: array
         items: {type: integer, minimum: 100000, maximum: 199999}
         minItems: 1
-        default: [100001, 100002, 100003, 100004]
+        default: [100001, 100002, 100003, 100004, 100005, 100006, 100007, 100008]
       tune_members:
         description: Family seeds of role tune that select checkpoints, bandwidth and thresholds.
         type: array
         items: {type: integer, minimum: 200000, maximum: 299999}
         minItems: 1
-        default: [200001]
+        default: [200001, 200002]
       segment_epochs:
         description: Epochs of the segmenter's training (the preset's other training knobs apply).
         type: integer
