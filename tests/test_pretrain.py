@@ -43,14 +43,14 @@ def tiny_pretrain(out_dir) -> dict:
 def test_the_default_pretraining_plans_its_members_and_one_job_per_model(tiny_season, tmp_path):
     write_config(tmp_path, tiny_season / "sessions.tsv")
     jobs = planned_jobs(tmp_path, "pretrain")
-    assert jobs["pretrain_synth"] == 5  # four train members and one tune member (config/config.yaml)
-    assert jobs["pretrain_ingest"] == jobs["pretrain_gt_fruits"] >= 5 * 5  # seasons of 5-8 weeks
+    assert jobs["pretrain_synth"] == 10  # eight train members and two tune members (config/config.yaml)
+    assert jobs["pretrain_ingest"] == jobs["pretrain_gt_fruits"] >= 10 * 5  # seasons of 5-8 weeks
     for rule in ("pretrain_segmenter", "pretrain_classical", "pretrain_matcher", "pretrain_nn", "pretrain"):
         assert jobs[rule] == 1
     assert "pretrain_infer" not in jobs and "pretrain_tie" not in jobs  # tied_pairs is off by default
     write_config(tmp_path, tiny_season / "sessions.tsv", pretrain={"tied_pairs": True})
     jobs = planned_jobs(tmp_path, "pretrain")
-    train_sessions = sum(len(planned_sessions(draw_params(seed, "train"))) for seed in range(100001, 100005))
+    train_sessions = sum(len(planned_sessions(draw_params(seed, "train"))) for seed in range(100001, 100009))
     assert jobs["pretrain_infer"] == jobs["pretrain_tie"] == train_sessions  # the matcher's predicted fruit
 
 
