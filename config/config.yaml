@@ -209,7 +209,7 @@ pretrain:
   train_members: [100001, 100002, 100003, 100004, 100005, 100006, 100007, 100008]  # family seeds, role train
   tune_members: [200001, 200002]  # family seeds, role tune: checkpoint, bandwidth and rule selection
   segment_epochs: 48      # the segmenter's epochs (the segment preset's other knobs apply)
-  matcher_steps: 300      # the matcher's steps (the matcher section's other knobs apply)
+  matcher_steps: 600      # the matcher's steps (twice 300 for twice the pairs; the matcher section's other knobs apply)
   tied_pairs: false       # true: the matcher also learns on the new segmenter's fruit, tied to ground truth ...
   tie_iou: 0.25           # ... above this IoU
   out_dir: models         # relative to the repository

@@ -681,7 +681,7 @@ properties:
         description: Steps of the matcher's training (the matcher section's other knobs apply).
         type: integer
         minimum: 1
-        default: 300
+        default: 600
       tied_pairs:
         description: "The matcher also learns every train pair as the new segmenter sees it: its fruit tied to ground truth by point IoU above tie_iou (fruitpipe reid tie)."
         type: boolean
