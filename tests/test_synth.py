@@ -295,6 +295,10 @@ def test_bad_parameters_are_one_line_errors(tmp_path, capsys):
         main(["synth", "--preset", "tiny", "--out-dir", str(blocker / "sub"), "--set", "n_sessions=1"]) == 2
     )
     assert "cannot write" in capsys.readouterr().err
+    too_far = ["synth", "--preset", "tiny", "--out-dir", str(tmp_path), "--set", "leaflet_roll_deg=95"]
+    assert main(too_far) == 2
+    assert "leaflet_roll_deg in [0, 90]" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == [blocker]  # nothing written beside the blocker
     with pytest.raises(FruitpipeError, match="harvest_rates"):
         make_params("tiny", {"harvest_rates": [1.5]})
     assert make_params("tiny", {"harvest_rates": "[0.1, 0.2]"}).harvest_rates == (0.1, 0.2)
