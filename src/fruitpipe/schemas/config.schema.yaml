@@ -58,7 +58,8 @@ properties:
         default: {}
         propertyNames:
           enum: [n_sessions, start_date, days_between_sessions, roles, formats, row_length, plant_spacing,
-                 gutter_width, gutter_depth, gutter_height, floor_half_width, leaves_per_plant,
+                 gutter_width, gutter_depth, gutter_height, floor_half_width, gutter_colour, bag_colour,
+                 floor_colour, post_colour, leaves_per_plant,
                  leaflet_length, leaflet_width_ratio, petiole_length, leaf_elevation_deg, leaf_droop,
                  leaflet_cup, leaflet_roll_deg,
                  leaf_colour, old_leaf_fraction, runners_per_plant, flowers_per_truss, fruit_per_metre,

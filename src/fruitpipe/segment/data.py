@@ -5,7 +5,8 @@ A crop is every point whose row coordinate lies in a window of ``crop_width`` (p
 centred on the crop's bounding-box middle (the same centring inference uses per tile),
 then turned by a random yaw, flipped in x and y, scaled in x and y, and jittered. The
 offset targets are the instance centres moved by the same transform, so they point to the
-centre of the *augmented* fruit (the features are the augmented xyz too; the reference fed
+centre of the *augmented* fruit. The network sees the augmented points too: their colour and,
+per ``model.position``, their tile position or their place in their voxel (the reference fed
 the un-augmented xyz).
 
 Beyond the paper, a crop may keep only a random share of its points and see its colours under

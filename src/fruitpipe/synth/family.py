@@ -85,6 +85,26 @@ def _colour(field: str, channels: tuple[tuple[float, float], ...], why: str) -> 
     return Draw(field, channels, text, why, sample)
 
 
+def _neutral(
+    field: str, level: tuple[float, float], green: tuple[float, float], blue: tuple[float, float], why: str
+) -> Draw:
+    """A colour near grey: R = level, G and B = R times their own ratio (no purple gutters)."""
+
+    def sample(rng: np.random.Generator, _: Mapping[str, Any]) -> tuple[float, float, float]:
+        red = float(rng.uniform(*level))
+        return red, min(1.0, red * float(rng.uniform(*green))), min(1.0, red * float(rng.uniform(*blue)))
+
+    top = level[1]
+    bounds = (
+        level,
+        (level[0] * green[0], min(1.0, top * green[1])),
+        (level[0] * blue[0], min(1.0, top * blue[1])),
+    )
+    ratios = f"G = R × uniform {green[0]:g}–{green[1]:g}, B = R × uniform {blue[0]:g}–{blue[1]:g}"
+    text = f"R uniform {level[0]:g}–{top:g}; {ratios}"
+    return Draw(field, bounds, text, why, sample)
+
+
 def _transitions(drawn: Mapping[str, Any]) -> int:
     return int(drawn["n_sessions"]) - 1
 
@@ -183,7 +203,7 @@ DRAWS: tuple[Draw, ...] = (
     _uniform("leaf_turnover", 0.05, 0.25, "how many leaves are replaced (growth, leaf removal)"),
     # --- light (each session draws its own light from these ranges)
     _span("sun_elevation_deg", (15.0, 40.0), (20.0, 50.0), "time of day and of year of the scans"),
-    _span("light_gain", (0.6, 0.9), (0.15, 0.5), "overcast to sunny sessions"),
+    _span("light_gain", (0.6, 1.1), (0.15, 0.7), "overcast to sunny sessions, the camera's exposure"),
     _span("ambient", (0.3, 0.55), (0.1, 0.35), "diffuse light: glasshouse, tunnel, open field"),
     _uniform("light_tint", 0.02, 0.15, "white balance of the scanner's camera"),
     _uniform("colour_noise", 3.0, 10.0, "camera noise"),
@@ -202,6 +222,14 @@ DRAWS: tuple[Draw, ...] = (
     # --- leaves again (drawn last, so that adding them left every earlier draw as it was)
     _uniform("leaflet_roll_deg", 0.0, 80.0, "leaflets twisted about the midrib, up to edge-on: habit, heat"),
     _uniform("leaflet_cup", 5.0, 30.0, "leaflets flat to folded along the midrib: cultivar, water stress"),
+    # --- the growing system (drawn last again)
+    _uniform("gutter_width", 0.15, 0.32, "gutter or table-top trough width"),
+    _uniform("gutter_depth", 0.08, 0.2, "trough depth: how far the walls hang below the plants"),
+    _uniform("gutter_height", 0.75, 1.3, "height of the table top above the path"),
+    _neutral("gutter_colour", (0.04, 0.9), (0.95, 1.05), (0.9, 1.1), "black, grey, white or metal gutters"),
+    _neutral("bag_colour", (0.08, 0.95), (0.65, 1.02), (0.4, 1.0), "white or black grow bags, bare coir"),
+    _neutral("floor_colour", (0.06, 0.8), (0.8, 1.02), (0.55, 1.0), "black mat, white cover, concrete, soil"),
+    _neutral("post_colour", (0.25, 0.8), (0.95, 1.05), (0.95, 1.1), "steel, galvanised or painted posts"),
 )
 
 

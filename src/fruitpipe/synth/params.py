@@ -34,6 +34,10 @@ class SynthParams:
     gutter_depth: float = 0.12
     gutter_height: float = 1.0  # top lip of the gutter above the floor
     floor_half_width: float = 0.15  # floor band either side of the row that gets scanned
+    gutter_colour: tuple[float, float, float] = (0.60, 0.61, 0.60)  # albedo of the gutter walls
+    bag_colour: tuple[float, float, float] = (0.86, 0.86, 0.83)  # ... of the substrate bag on top
+    floor_colour: tuple[float, float, float] = (0.74, 0.74, 0.70)  # ... of the ground cover
+    post_colour: tuple[float, float, float] = (0.55, 0.56, 0.58)  # ... of the gutter's support posts
     leaves_per_plant: float = 7.0
     leaflet_length: tuple[float, float] = (0.045, 0.075)
     leaflet_width_ratio: float = 0.7  # leaflet width / length
@@ -132,9 +136,12 @@ class SynthParams:
         odd_ranges = [n for n in ranges if not getattr(self, n)[0] <= getattr(self, n)[1]]
         if odd_ranges:
             problems.append(f"{', '.join(odd_ranges)} must be (min, max) with min <= max")
-        colours = (self.leaf_colour, self.ripe_colour, self.overripe_colour)
-        if any(len(c) != 3 or not all(0 <= v <= 1 for v in c) for c in colours):
-            problems.append("leaf_colour, ripe_colour and overripe_colour must be three values in [0, 1]")
+        colours = {
+            name: getattr(self, name) for name in self.__dataclass_fields__ if name.endswith("_colour")
+        }
+        odd_colours = [n for n, c in colours.items() if len(c) != 3 or not all(0 <= v <= 1 for v in c)]
+        if odd_colours:
+            problems.append(f"{', '.join(odd_colours)} must be three values in [0, 1]")
         if not 0 <= self.old_leaf_fraction <= 1:
             problems.append("old_leaf_fraction must be in [0, 1]")
         if self.leaflet_cup < 0 or not 0 <= self.leaflet_roll_deg <= 90:

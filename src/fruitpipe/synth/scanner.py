@@ -33,11 +33,6 @@ from fruitpipe.synth.shapes import (
     tube_surface,
 )
 
-GUTTER_COLOUR = (0.60, 0.61, 0.60)
-BAG_COLOUR = (0.86, 0.86, 0.83)
-FLOOR_COLOUR = (0.74, 0.74, 0.70)
-POST_COLOUR = (0.55, 0.56, 0.58)
-
 
 @dataclass
 class Scan:
@@ -132,21 +127,27 @@ def _static_parts(params: SynthParams, sampler: _Sampler) -> list[Surface]:
             if side > 0:
                 wall_origin, v = wall_origin + v, -v  # keep the normal pointing away from the row
             h = sampler.spacing(wall_origin + u / 2 + v / 2)
-            parts.append(rect_surface(wall_origin, u, v, h, rng, GUTTER_COLOUR, 0.55))
+            parts.append(rect_surface(wall_origin, u, v, h, rng, params.gutter_colour, 0.55))
         bag_origin = np.array([x, -half, top - 0.005])
         h = sampler.spacing(bag_origin + u / 2 + [0, half, 0])
         parts.append(
-            rect_surface(bag_origin, u, np.array([0.0, 2 * half, 0.0]), h, rng, BAG_COLOUR, 0.65, bulge=0.02)
+            rect_surface(
+                bag_origin, u, np.array([0.0, 2 * half, 0.0]), h, rng, params.bag_colour, 0.65, bulge=0.02
+            )
         )
         for y in np.arange(-params.floor_half_width, params.floor_half_width, tile):
             origin = np.array([x, y, 0.0])
             v = np.array([0.0, min(tile, params.floor_half_width - y), 0.0])
             parts.append(
-                rect_surface(origin, u, v, sampler.spacing(origin + u / 2 + v / 2), rng, FLOOR_COLOUR, 0.5)
+                rect_surface(
+                    origin, u, v, sampler.spacing(origin + u / 2 + v / 2), rng, params.floor_colour, 0.5
+                )
             )
     for x in np.arange(0.0, params.row_length + 1e-9, 1.0):
         path = np.array([[x, 0.0, 0.0], [x, 0.0, top - depth]])
-        parts.append(tube_surface(path, 0.015, sampler.spacing(path.mean(axis=0)), rng, POST_COLOUR, 0.5))
+        parts.append(
+            tube_surface(path, 0.015, sampler.spacing(path.mean(axis=0)), rng, params.post_colour, 0.5)
+        )
     return parts
 
 
