@@ -172,6 +172,30 @@ def test_leaflet_roll_twists_the_blades_and_nothing_else():
         np.testing.assert_array_equal([f.calyx for f in a.fruits], [f.calyx for f in b.fruits])
 
 
+def test_the_growing_system_colours_recolour_their_parts_and_nothing_else():
+    def first_session(overrides: dict):
+        params = make_params("tiny", {"n_sessions": 1, **overrides})
+        session = generate_season(params, 3).sessions[0]
+        xyz = np.concatenate([to_frame(s.pose, s.local) for s in session.scans])
+        rgb = np.concatenate([s.rgb for s in session.scans]).astype(float)
+        return params, to_frame(session.to_row, xyz), rgb, np.concatenate([s.instance for s in session.scans])
+
+    params, xyz, grey, instance = first_session({})
+    _, xyz_again, dark, instance_again = first_session(
+        {"gutter_colour": (0.05, 0.05, 0.05), "floor_colour": (0.1, 0.08, 0.05)}
+    )
+    np.testing.assert_array_equal(xyz, xyz_again)  # the same returns, only other colours
+    np.testing.assert_array_equal(instance, instance_again)
+    wall = (np.abs(np.abs(xyz[:, 1]) - params.gutter_width / 2) < 0.003) & (
+        np.abs(xyz[:, 2] - (params.gutter_height - params.gutter_depth / 2)) < params.gutter_depth / 3
+    )
+    floor = xyz[:, 2] < 0.01
+    assert wall.sum() > 100 and floor.sum() > 100
+    assert np.median(dark[wall]) < 0.2 * np.median(grey[wall])  # black walls where they were grey
+    assert np.median(dark[floor]) < 0.25 * np.median(grey[floor])
+    np.testing.assert_array_equal(grey[instance > 0], dark[instance > 0])  # fruit keep their colour
+
+
 def test_harvest_and_new_fruit_rates():
     params = make_params("demo", {"row_length": 1.0})
     new_rates, counts = [], []
