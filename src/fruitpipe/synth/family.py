@@ -226,7 +226,7 @@ DRAWS: tuple[Draw, ...] = (
     _uniform("gutter_width", 0.15, 0.32, "gutter or table-top trough width"),
     _uniform("gutter_depth", 0.08, 0.2, "trough depth: how far the walls hang below the plants"),
     _uniform("gutter_height", 0.75, 1.3, "height of the table top above the path"),
-    _neutral("gutter_colour", (0.04, 0.9), (0.95, 1.05), (0.9, 1.1), "black, grey, white or metal gutters"),
+    _neutral("gutter_colour", (0.04, 0.92), (0.88, 1.05), (0.72, 1.1), "black to white, cream, aged"),
     _neutral("bag_colour", (0.08, 0.95), (0.65, 1.02), (0.4, 1.0), "white or black grow bags, bare coir"),
     _neutral("floor_colour", (0.06, 0.8), (0.8, 1.02), (0.55, 1.0), "black mat, white cover, concrete, soil"),
     _neutral("post_colour", (0.25, 0.8), (0.95, 1.05), (0.95, 1.1), "steel, galvanised or painted posts"),
