@@ -1,0 +1,65 @@
+"""The shipped segmenter on held-out family members, in memory: fruit PQ without the workflow.
+
+usage: python benchmarks/family_segment.py [--model models/segmenter.pt] [--seasons 6] [--sessions 5]
+
+Each of the first K ``test`` members (docs/synth.md) is generated at the pretraining's size and
+its weeks 3 onwards are segmented on the generated points put in the row frame by their true pose
+(no registration, no files), so that two checkpoints can be compared on the same scans in
+minutes. Prints per season the fruit PQ over the scored weeks and the predicted segments, then
+the mean over seasons and the pooled PQ. ``benchmarks/reid_family.py`` scores the whole workflow.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from fruitpipe.errors import FruitpipeError
+from fruitpipe.metrics.panoptic import PanopticEvaluator
+from fruitpipe.segment.infer import segment_row
+from fruitpipe.segment.train import load_checkpoint
+from fruitpipe.synth import role_seeds
+from fruitpipe.synth.family import member_params
+from fruitpipe.synth.scanner import to_frame
+from fruitpipe.synth.season import generate_season
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", default=str(ROOT / "models" / "segmenter.pt"))
+    parser.add_argument("--seasons", type=int, default=6)
+    parser.add_argument("--sessions", type=int, default=5, help="weeks per season (at least 3)")
+    args = parser.parse_args()
+    if args.seasons < 1 or args.sessions < 3:
+        parser.error("--seasons must be at least 1 and --sessions at least 3")
+    config = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
+    min_points = config["segment"]["evaluate"]["min_points"]
+    try:
+        net, cfg, bandwidth = load_checkpoint(args.model)
+    except FruitpipeError as error:
+        parser.error(str(error))
+    pooled, scores = PanopticEvaluator(min_points=min_points), []
+    print("season  fruit PQ  segments")
+    for seed in role_seeds("test", args.seasons):
+        params, season_seed = member_params(str(seed), "test", config["pretrain"]["preset"])
+        params = dataclasses.replace(params, **config["pretrain"]["overrides"], n_sessions=args.sessions)
+        evaluator, segments = PanopticEvaluator(min_points=min_points), 0
+        for session in generate_season(params, season_seed).sessions[2:]:
+            points = session.points()
+            pred = segment_row(net, to_frame(session.to_row, points.xyz), points.rgb, cfg.infer, bandwidth)
+            for e in (evaluator, pooled):
+                e.add(points.instance, pred.instance)
+            segments += len(np.unique(pred.instance[pred.instance > 0]))
+        scores.append(100 * evaluator.scores()["fruit"].pq)
+        print(f"{seed}  {scores[-1]:8.1f}  {segments:8d}", flush=True)
+    print(f"mean {np.mean(scores):.1f}, pooled {100 * pooled.scores()['fruit'].pq:.1f}")
+
+
+if __name__ == "__main__":
+    main()
