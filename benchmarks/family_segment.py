@@ -13,21 +13,16 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-from pathlib import Path
 
 import numpy as np
-import yaml
+from checkpoint import ROOT, config_and_checkpoint
 
-from fruitpipe.errors import FruitpipeError
 from fruitpipe.metrics.panoptic import PanopticEvaluator
 from fruitpipe.segment.infer import segment_row
-from fruitpipe.segment.train import load_checkpoint
 from fruitpipe.synth import role_seeds
 from fruitpipe.synth.family import member_params
 from fruitpipe.synth.scanner import to_frame
 from fruitpipe.synth.season import generate_season
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def main() -> None:
@@ -38,12 +33,8 @@ def main() -> None:
     args = parser.parse_args()
     if args.seasons < 1 or args.sessions < 3:
         parser.error("--seasons must be at least 1 and --sessions at least 3")
-    config = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
+    config, net, cfg, bandwidth = config_and_checkpoint(parser, args.model)
     min_points = config["segment"]["evaluate"]["min_points"]
-    try:
-        net, cfg, bandwidth = load_checkpoint(args.model)
-    except FruitpipeError as error:
-        parser.error(str(error))
     pooled, scores = PanopticEvaluator(min_points=min_points), []
     print("season  fruit PQ  segments")
     for seed in role_seeds("test", args.seasons):

@@ -26,17 +26,13 @@ from __future__ import annotations
 import argparse
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
-import yaml
+from checkpoint import ROOT, config_and_checkpoint
 
-from fruitpipe.errors import FruitpipeError
 from fruitpipe.metrics.panoptic import PanopticEvaluator
 from fruitpipe.segment.infer import segment_row
-from fruitpipe.segment.train import load_checkpoint
 
-ROOT = Path(__file__).resolve().parents[1]
 PARTS = ("gutter", "stem", "leaf", "calyx", "fruit")
 SAMPLING = 0.0008  # (m) spacing of the surface samples: finer than any scanner pixel below
 
@@ -231,12 +227,8 @@ def main() -> None:
     if args.rows < 1 or args.row_length <= 0:
         parser.error("--rows must be at least 1 and --row-length positive")
     fixed = {} if args.leaf_rise is None else {"leaf_rise": args.leaf_rise}
-    config = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
+    config, net, cfg, bandwidth = config_and_checkpoint(parser, args.model)
     min_points = config["segment"]["evaluate"]["min_points"]
-    try:
-        net, cfg, bandwidth = load_checkpoint(args.model)
-    except FruitpipeError as error:
-        parser.error(str(error))
     print(
         f"model {args.model}: {cfg.infer.turns} turn(s), bandwidth {bandwidth:g} ({cfg.infer.bandwidth_unit})"
     )
