@@ -2,13 +2,14 @@
 
     python benchmarks/reid_family.py [--seasons 6] [--sessions 5] [--modes pretrained finetune train]
                                      [--preset demo] [--row-length M] [--workdir results/reid_family]
-                                     [--cores 2]
+                                     [--cores 2] [--role test|tune]
     python benchmarks/reid_family.py --preset tiny --seasons 2 --modes train   # a quick run
 
 Each of the first K ``test`` members of the family of seasons (seeds that pre-training and
 tuning never saw; docs/synth.md) is generated at the pretraining's size (config ``pretrain``:
 its preset, here with ``--sessions`` weeks; ``--preset tiny``: a 0.4 m row; ``--row-length``: a
-longer row, so that more new fruit decide each season's F1n) and the workflow
+longer row, so that more new fruit decide each season's F1n; ``--role tune``: the first K
+``tune`` members instead, to look into a change without the held-out seasons) and the workflow
 runs on it once per mode of config ``models`` (every stage alike):
 
 - ``pretrained``: no label used for training (the sheet has no train/val role);
@@ -48,10 +49,10 @@ TARGETS = ["results/segmentation_metrics.csv", "results/reid_metrics.csv", "resu
 
 
 def write_season(
-    seed: int, preset: str, sessions: int, folder: Path, row_length: float | None = None
+    seed: int, preset: str, sessions: int, folder: Path, row_length: float | None = None, role: str = "test"
 ) -> pd.DataFrame:
-    """Generate member ``seed`` at the pretraining's size (or tiny, or ``row_length`` metres
-    long) and return its sheet."""
+    """Generate member ``seed`` of ``role`` at the pretraining's size (or tiny, or ``row_length``
+    metres long) and return its sheet."""
     pretrain = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())["pretrain"]
     overrides = {"n_sessions": sessions}
     if preset == "demo":
@@ -59,7 +60,7 @@ def write_season(
     if row_length is not None:
         overrides["row_length"] = row_length
     return synth_sheet(
-        folder, "--family-member", str(seed), "--family-role", "test", "--preset", preset,
+        folder, "--family-member", str(seed), "--family-role", role, "--preset", preset,
         *(f"--set={k}={v}" for k, v in overrides.items()),
     )  # fmt: skip
 
@@ -167,13 +168,15 @@ def main() -> None:
                         "pretraining's row; tiny's with --preset tiny)")  # fmt: skip
     parser.add_argument("--workdir", type=Path, default=ROOT / "results" / "reid_family")
     parser.add_argument("--cores", type=int, default=2)
+    parser.add_argument("--role", choices=("test", "tune"), default="test",
+                        help="held-out test members, or tune members to look into a change")  # fmt: skip
     args = parser.parse_args()
     if args.sessions < 3:
         parser.error("--sessions: at least 3 (a labelled pair and one scored pair)")
     parts: dict[str, list[pd.DataFrame]] = {"seg": [], "reid": [], "tracks": []}
-    for seed in role_seeds("test", args.seasons):
+    for seed in role_seeds(args.role, args.seasons):
         folder = args.workdir / f"{args.preset}-{seed}"
-        sheet = write_season(seed, args.preset, args.sessions, folder / "season", args.row_length)
+        sheet = write_season(seed, args.preset, args.sessions, folder / "season", args.row_length, args.role)
         scored = list(sheet.session[2:])  # what every mode scores: the sessions after the first pair
         for mode in args.modes:
             run_mode(sheet, mode, folder / mode, args.cores)
