@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import itertools
 import json
 
 import numpy as np
@@ -32,7 +33,13 @@ from fruitpipe.matcher.network import SCORES
 from fruitpipe.matcher.settings import MatcherAugmentation, MatcherTraining, NetworkConfig, SupportConfig
 from fruitpipe.matcher.summary import fruit_summary
 from fruitpipe.matcher.support import extract_supports
-from fruitpipe.matcher.train import calibrate_no_match, train_model, validation_counts, validation_mf1
+from fruitpipe.matcher.train import (
+    calibrate_no_match,
+    clearly_better,
+    train_model,
+    validation_counts,
+    validation_mf1,
+)
 
 SUPPORT = SupportConfig(radius=0.04, voxel_size=0.003, max_points=192)
 MATCHER = NetworkConfig(
@@ -211,6 +218,39 @@ def test_on_a_tie_fine_tuning_keeps_the_shipped_weights_and_bias(pair, monkeypat
     _, sweep = calibrate_no_match(start, [val], grid)
     assert sweep[0]["mF1"] == sweep[1]["mF1"]
     assert calibrate_no_match(start, [val], grid)[0] == -30.0
+
+
+def test_clearly_better_is_a_sign_test_on_the_fruit_decided_differently():
+    right = lambda wins, losses, both: (  # noqa: E731
+        np.array([True] * wins + [False] * losses + [True] * both),
+        np.array([False] * wins + [True] * losses + [True] * both),
+    )
+    # wins - losses >= 2 sqrt(wins + losses): 4-0 (4 >= 4) and 10-2 (8 >= 6.93) pass; 3-0
+    # (3 < 3.46) and 6-2 (4 < 5.66) do not; fruit both get right count for neither side.
+    assert clearly_better(*right(4, 0, 30))
+    assert clearly_better(*right(10, 2, 0))
+    assert not clearly_better(*right(3, 0, 30))
+    assert not clearly_better(*right(6, 2, 30))
+    assert not clearly_better(*right(0, 0, 30))
+    assert not clearly_better(*right(0, 4, 0))
+
+
+def test_fine_tuning_keeps_the_shipped_weights_unless_clearly_better(pair, monkeypatch):
+    # Validation mF1 rises at every check, but every step decides each strip fruit as the start
+    # does: from scratch the last step is kept, fine-tuning keeps the shipped weights.
+    cfg = MatcherTraining(steps=4, eval_every=2, window_fruit=24, seed=0)
+    start, _ = train_model([pair], SUPPORT, MATCHER, cfg)
+    checks = itertools.count(1)
+    monkeypatch.setattr(
+        matcher_train, "validation_mf1", lambda model, parts, scores="fused": next(checks) / 100
+    )
+    _, scratch = train_model([pair], SUPPORT, MATCHER, cfg)
+    assert scratch["best_step"] == 4
+    same = (np.arange(1, 21), np.r_[np.arange(1, 11), np.zeros(10, np.int64)])
+    monkeypatch.setattr(matcher_train, "validation_decisions", lambda model, parts, scores="fused": same)
+    _, tuned = train_model([pair], SUPPORT, MATCHER, cfg, init=start)
+    assert tuned["best_step"] == 0
+    assert tuned["best_val_mF1"] == tuned["initial_val_mF1"]
 
 
 def test_fine_tuning_keeps_the_shipped_no_match_biases(pair):

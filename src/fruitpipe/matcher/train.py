@@ -51,11 +51,17 @@ BIAS_GRID = np.round(np.arange(-16.0, 16.0 + 1e-9, 0.25), 2)
 #: Share of the fruit seen in both sessions made new, and as many made picked, when the
 #: validation or calibration pairs hold no new fruit (data.with_negatives).
 NEGATIVE_SHARE = 0.2
+#: Fine-tuning replaces the shipped weights only when a step's validation decisions beat theirs
+#: by this many standard deviations of a sign test (:func:`clearly_better`).
+SIGN_TEST_Z = 2.0
 
 
-def validation_counts(model: ReidModel, pairs: Sequence[Pair], scores: str = "fused") -> dict[str, int]:
-    """CM/MM/FM/TN/FN of matching (the model's assignment) summed over the pairs (un-augmented)."""
-    total = {"CM": 0, "MM": 0, "FM": 0, "TN": 0, "FN": 0}
+def validation_decisions(
+    model: ReidModel, pairs: Sequence[Pair], scores: str = "fused"
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per validation fruit of the pairs (un-augmented, the model's assignment): the previous fruit
+    it truly is and the one chosen (0 = none), concatenated over the pairs."""
+    truth, chosen = [], []
     for pair in pairs:
         prev_desc = encode(model, pair.previous.supports)
         cur_desc = encode(model, pair.current.supports)
@@ -69,11 +75,26 @@ def validation_counts(model: ReidModel, pairs: Sequence[Pair], scores: str = "fu
             pair.previous.summary,
             scores,
         )
-        pred = chosen_ids(choice, pair.previous.fruit_id)
-        gt = np.where(np.isin(pair.current.fruit_id, pair.previous.fruit_id), pair.current.fruit_id, 0)
-        for key, value in reid_counts(gt, pred).items():
-            total[key] += value
-    return total
+        chosen.append(chosen_ids(choice, pair.previous.fruit_id))
+        truth.append(
+            np.where(np.isin(pair.current.fruit_id, pair.previous.fruit_id), pair.current.fruit_id, 0)
+        )
+    empty = np.zeros(0, np.int64)
+    return (np.concatenate(truth) if truth else empty), (np.concatenate(chosen) if chosen else empty)
+
+
+def validation_counts(model: ReidModel, pairs: Sequence[Pair], scores: str = "fused") -> dict[str, int]:
+    """CM/MM/FM/TN/FN of matching (the model's assignment) summed over the pairs (un-augmented)."""
+    return reid_counts(*validation_decisions(model, pairs, scores))
+
+
+def clearly_better(candidate: np.ndarray, start: np.ndarray) -> bool:
+    """Whether per-fruit correctness ``candidate`` beats ``start`` by a sign test: of the fruit
+    the two decide differently, the candidate gets right at least ``SIGN_TEST_Z`` standard
+    deviations more than half (normal approximation, about 5 % two-sided at 2)."""
+    wins = int(np.sum(candidate & ~start))
+    losses = int(np.sum(~candidate & start))
+    return wins > losses and wins - losses >= SIGN_TEST_Z * np.sqrt(wins + losses)
 
 
 def validation_mf1(model: ReidModel, pairs: Sequence[Pair], scores: str = "fused") -> float:
@@ -226,6 +247,7 @@ def train_model(
 
     initial = validation_mf1(model, val_parts)
     best, best_step, best_state = initial, 0, copy.deepcopy(model.state_dict())
+    start_right = np.equal(*validation_decisions(model, val_parts)) if init is not None else None
     history = [{"step": 0, "val_mF1": initial}]
     log.info("%s validation mF1 %.3f", "initial (fine-tuning)" if init is not None else "untrained", initial)
     start = time.perf_counter()
@@ -264,8 +286,15 @@ def train_model(
                 score,
             )
             # A tie goes to the later, longer-trained weights, but when fine-tuning to the
-            # shipped ones: they learned from many pairs, the row's validation strip is small.
-            if score > best or (score == best and init is None):
+            # shipped ones: they learned from many pairs, the row's validation strip is small,
+            # so a step replaces them only when it gets clearly more of the strip's fruit right.
+            if init is None:
+                better = score >= best
+            else:
+                better = score > best and clearly_better(
+                    np.equal(*validation_decisions(model, val_parts)), start_right
+                )
+            if better:
                 best, best_step, best_state = score, step, copy.deepcopy(model.state_dict())
     model.load_state_dict(best_state)
     model.eval()
