@@ -18,8 +18,9 @@ runs on it once per mode of config ``models`` (every stage alike):
 
 Every mode is scored on the pairs after the first (the ones no mode learnt from), reference
 protocol. Prints per season and pooled: fruit PQ of both segmenters; mF1 of nn, riccardi,
-priors and attention on ground-truth fruit and on each segmenter's fruit (mean over the IoU
-levels, and pooled per level); HOTA and IDF1 of each matcher's tracks (tracking.csv, tracks
+priors, network (the learned logit without its priors, an ablation) and attention on
+ground-truth fruit and on each segmenter's fruit (mean over the IoU levels, and pooled per
+level); HOTA and IDF1 of each matcher's tracks (tracking.csv, tracks
 on ``growth.instances``). Pooled mF1 scores the summed counts; undefined prints as ``-``.
 Everything printed is also written to ``WORKDIR/summary.csv``.
 """
@@ -42,7 +43,7 @@ from fruitpipe.synth import role_seeds
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN_DIR = Path(sys.executable).parent
-METHODS = ["nn", "riccardi", "priors", "attention"]
+METHODS = ["nn", "riccardi", "priors", "network", "attention"]
 INSTANCES = ["ground_truth", "minkpanoptic", "classical"]
 SEGMENTERS = ["minkpanoptic", "classical"]
 TARGETS = ["results/segmentation_metrics.csv", "results/reid_metrics.csv", "results/metrics/tracking.csv"]

@@ -48,6 +48,18 @@ use rule match_priors as link_priors with:
         "results/logs/link_priors/{instances}/{session}.log",
 
 
+use rule match_network as link_network with:
+    input:
+        previous=_previous_descriptors,
+        current="results/descriptors/{instances}/{session}.parquet",
+        model=model_file("matcher"),
+        code=code_of("commands/reid/match.py"),
+    output:
+        matches="results/links/network/{instances}/{session}.parquet",
+    log:
+        "results/logs/link_network/{instances}/{session}.log",
+
+
 rule growth:
     """Tracks of the configured matcher over the season, and the three growth tables."""
     input:

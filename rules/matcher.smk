@@ -100,11 +100,22 @@ rule match_priors:
         "results/logs/match_priors/{instances}/{session}.log",
     params:
         assignment=config["matcher"]["network"]["assignment"],
+        scores="priors",
     threads: 1
     resources:
         mem_mb=2000,
         runtime=5,
     shell:
-        "fruitpipe reid match --scores priors --model {input.model:q} --previous {input.previous:q}"
+        "fruitpipe reid match --scores {params.scores} --model {input.model:q} --previous {input.previous:q}"
         " --current {input.current:q} --assignment {params.assignment} --threads {threads}"
         " --out {output.matches:q} 2> {log:q}"
+
+
+use rule match_priors as match_network with:
+    output:
+        matches="results/matches/network/{instances}/{session}.parquet",
+    log:
+        "results/logs/match_network/{instances}/{session}.log",
+    params:
+        assignment=config["matcher"]["network"]["assignment"],
+        scores="network",

@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+import pytest
 from conftest import planned_jobs, run_snakemake, write_config
 
 from fruitpipe.io.fruits import fruits_from_points, write_fruits
@@ -102,11 +103,13 @@ def test_predicted_instances_plug_in_and_levels_are_cached(tmp_path):
     assert planned_jobs(tmp_path, "results/reid_metrics.csv") == {"evaluate_reid": 1, "aggregate_reid": 1}
 
 
-def test_priors_method_is_planned_from_the_trained_matcher(tmp_path):
+@pytest.mark.parametrize("read_out", ["priors", "network"])
+def test_read_out_methods_are_planned_from_the_trained_matcher(tmp_path, read_out):
     make_season(tmp_path)
-    reid_eval = {"methods": ["priors"], "instances": ["ground_truth"], "levels": [0.1], "iou_mode": "points"}
-    growth = {"method": "priors", "instances": "ground_truth"}
+    reid_eval = {"methods": [read_out], "instances": ["ground_truth"], "levels": [0.1], "iou_mode": "points"}
+    growth = {"method": read_out, "instances": "ground_truth"}
     write_config(tmp_path, tmp_path / "sessions.tsv", reid_eval=reid_eval, growth=growth)
     jobs = planned_jobs(tmp_path, "results/reid_metrics.csv")
-    assert jobs["train_matcher"] == 1 and jobs["match_priors"] == 1 and "match_attention" not in jobs
-    assert planned_jobs(tmp_path, "results/growth/fruits.csv")["match_priors"] == 2
+    others = {"match_attention", "match_priors", "match_network"} - {f"match_{read_out}"}
+    assert jobs["train_matcher"] == 1 and jobs[f"match_{read_out}"] == 1 and not others & set(jobs)
+    assert planned_jobs(tmp_path, "results/growth/fruits.csv")[f"match_{read_out}"] == 2

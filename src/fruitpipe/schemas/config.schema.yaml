@@ -426,9 +426,11 @@ properties:
     default: {}
     properties:
       methods:
-        description: Matchers scored (attention = the learned matcher, priors = its fitted priors alone).
+        description: >
+          Matchers scored (attention = the learned matcher, priors = its fitted priors alone,
+          network = its learned logit alone, an ablation).
         type: array
-        items: {enum: [nn, riccardi, priors, attention]}
+        items: {enum: [nn, riccardi, priors, network, attention]}
         minItems: 1
         uniqueItems: true
         default: [nn, riccardi, priors, attention]
@@ -510,7 +512,7 @@ properties:
     properties:
       method:
         description: Matcher whose links make the tracks.
-        enum: [nn, riccardi, priors, attention]
+        enum: [nn, riccardi, priors, network, attention]
         default: attention
       instances:
         description: Fruit source - ground_truth or an instance source's name (see reid_eval.instances).
@@ -558,7 +560,7 @@ properties:
       match_methods:
         description: Methods with match pictures (null = every scored method, reid_eval.methods).
         type: [array, "null"]
-        items: {enum: [nn, riccardi, priors, attention]}
+        items: {enum: [nn, riccardi, priors, network, attention]}
         default: null
       match_instances:
         description: Instance sources with match pictures (null = reid_eval.instances).
