@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from fruitpipe.errors import FruitpipeError
+from fruitpipe.segment.settings import select_preset, settings_infer
 from fruitpipe.segment.train import load_checkpoint
+from fruitpipe.settings import resolve
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -17,10 +20,14 @@ ROOT = Path(__file__).resolve().parents[1]
 def config_and_checkpoint(
     parser: argparse.ArgumentParser, model: str
 ) -> tuple[dict[str, Any], Any, Any, float]:
-    """(config, network, settings, bandwidth); a bad checkpoint is the parser's one-line error."""
+    """(config, network, settings, bandwidth); a bad checkpoint is the parser's one-line error.
+
+    The settings are the checkpoint's, with what inference takes from the config (tiles, voxel
+    grids per view) from the project config's preset, as ``fruitpipe segment infer`` does."""
     config = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
     try:
         net, cfg, bandwidth = load_checkpoint(model)
     except FruitpipeError as error:
         parser.error(str(error))
-    return config, net, cfg, bandwidth
+    _, preset = select_preset(resolve({"segment": config["segment"]})["segment"])
+    return config, net, dataclasses.replace(cfg, infer=settings_infer(cfg.infer, preset)), bandwidth

@@ -230,7 +230,8 @@ def main() -> None:
     config, net, cfg, bandwidth = config_and_checkpoint(parser, args.model)
     min_points = config["segment"]["evaluate"]["min_points"]
     print(
-        f"model {args.model}: {cfg.infer.turns} turn(s), bandwidth {bandwidth:g} ({cfg.infer.bandwidth_unit})"
+        f"model {args.model}: {cfg.infer.turns} turn(s), {cfg.infer.shifts} grid(s),"
+        f" bandwidth {bandwidth:g} ({cfg.infer.bandwidth_unit})"
     )
     print("seed  points  fruit  segments   PQ    SQ    RQ   seconds  leaf / stem points called fruit")
     pooled = PanopticEvaluator(min_points=min_points)

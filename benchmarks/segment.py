@@ -13,6 +13,7 @@ fresh training of the config's CPU preset on the demo's train/val sessions (minu
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import resource
 import time
@@ -24,8 +25,9 @@ import yaml
 from fruitpipe.io.points import read_points
 from fruitpipe.segment.infer import cluster_and_stitch, predict_tiles, row_tiles
 from fruitpipe.segment.meanshift import mean_shift
-from fruitpipe.segment.settings import bandwidth_text, segment_config, select_preset
+from fruitpipe.segment.settings import bandwidth_text, segment_config, select_preset, settings_infer
 from fruitpipe.segment.train import load_segmenter, train_segmenter
+from fruitpipe.settings import resolve
 
 
 def peak_rss_mib() -> float:
@@ -45,6 +47,9 @@ def main() -> None:
     print(f"threads: {args.threads} (torch), machine cores: {__import__('os').cpu_count()}")
 
     net, cfg, bandwidth = load_segmenter(torch.load(args.model, map_location="cpu", weights_only=True))
+    section = yaml.safe_load(Path(args.config).read_text())["segment"]
+    _, preset = select_preset(resolve({"segment": section})["segment"])
+    cfg = dataclasses.replace(cfg, infer=settings_infer(cfg.infer, preset))  # the views inference runs
     points = read_points(args.points)
     n = len(points)
     per = 1e5 / n
@@ -53,7 +58,7 @@ def main() -> None:
     net_s, clu_s, net_cpu, clu_cpu = [], [], [], []
     for _ in range(args.repeats):
         t0, c0 = time.perf_counter(), time.process_time()
-        outputs = predict_tiles(net, points.xyz, points.rgb, tiles, cfg.infer.turns)
+        outputs = predict_tiles(net, points.xyz, points.rgb, tiles, cfg.infer.turns, cfg.infer.shifts)
         t1, c1 = time.perf_counter(), time.process_time()
         cluster_and_stitch(u, outputs, bandwidth, cfg.infer)
         t2, c2 = time.perf_counter(), time.process_time()
@@ -63,7 +68,8 @@ def main() -> None:
         clu_cpu.append(c2 - c1)
     print(
         f"inference on {args.points}: {n} points, {len(tiles)} tiles, "
-        f"bandwidth {bandwidth_text(bandwidth, cfg.infer.bandwidth_unit)}, {cfg.infer.turns} view(s) per tile"
+        f"bandwidth {bandwidth_text(bandwidth, cfg.infer.bandwidth_unit)}, "
+        f"{cfg.infer.turns * cfg.infer.shifts} view(s) per tile"
     )
     print(
         f"  network    {min(net_s) * per:.3f} s per 100k points wall, {min(net_cpu) * per:.3f} s CPU "

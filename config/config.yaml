@@ -127,6 +127,7 @@ segment:
         bandwidth_grid: [1, 1.25, 1.5, 1.75, 2, 2.5]
         min_cluster_points: 10
         turns: 2                        # views per tile (0° and 180° about the vertical), averaged
+        shifts: 2                       # voxel grids per view (0 and half a voxel along each axis), averaged
     paper:
       model:
         voxel_size: 0.0005
@@ -157,6 +158,7 @@ segment:
         bandwidth_grid: [0.005, 0.0075, 0.01, 0.015, 0.02, 0.03]
         min_cluster_points: 5           # the reference's MIN_CLUSTER
         turns: 1                        # the network once per tile, as the reference
+        shifts: 1                       # one voxel grid, as the reference
     tiny:                               # for workflow tests: seconds, not a useful model
       model: {voxel_size: 0.01, channels: [8, 8, 8, 8, 8, 8, 8, 8, 8], offset_channels: [8], offset_hidden: 8}
       train: {epochs: 1, steps_per_epoch: 2, batch_size: 1, lr: 0.002, val_every: 1, ema_decay: 0}

@@ -266,7 +266,7 @@ def test_bandwidth_is_chosen_anew_in_another_unit_with_the_weights_kept(rows, ca
     net, cfg, _ = load_checkpoint(str(out))
     val = labelled_points(p["val"])
     u, tiles = row_tiles(val.xyz, cfg.infer)
-    outputs = predict_tiles(net, val.xyz, val.rgb, tiles, cfg.infer.turns)
+    outputs = predict_tiles(net, val.xyz, val.rgb, tiles, cfg.infer.turns, cfg.infer.shifts)
     for bandwidth, pq in zip(scores["bandwidth"], scores["PQ"]):
         ev = PanopticEvaluator(min_points=20)
         ev.add(val.instance, cluster_and_stitch(u, outputs, bandwidth, cfg.infer)[0])

@@ -20,7 +20,7 @@ from fruitpipe.segment.data import (
 from fruitpipe.segment.infer import segment_row
 from fruitpipe.segment.loss import LossWeights, lovasz_softmax, segmentation_loss
 from fruitpipe.segment.model import ModelConfig, PanopticNet
-from fruitpipe.segment.settings import SegmentConfig, segment_config
+from fruitpipe.segment.settings import SegmentConfig, segment_config, settings_infer
 from fruitpipe.segment.train import (
     inherited_bandwidth,
     load_checkpoint,
@@ -219,6 +219,18 @@ def test_a_checkpoint_from_before_test_time_turns_runs_the_network_once():
     assert load_segmenter(one_view)[1].infer.turns == 1  # `segment bandwidth` chooses the views anew
     assert checkpoint["config"]["infer"].pop("turns") == 2
     assert load_segmenter(checkpoint)[1].infer.turns == 1
+
+
+def test_inference_takes_tiles_and_grid_shifts_from_the_settings_and_the_rest_from_the_checkpoint():
+    trained = segment_config({**TINY, "infer": {**TINY["infer"], "turns": 2}})
+    checkpoint = train_segmenter([toy_row()], [], trained).checkpoint()
+    assert checkpoint["config"]["infer"].pop("shifts") == 2  # the preset's; now one from before shifts
+    _, cfg, _ = load_segmenter(checkpoint)
+    assert cfg.infer.shifts == 1
+    preset = {"infer": {**asdict(cfg.infer), "shifts": 3, "tile_width": 0.4, "turns": 4, "bandwidth": 0.03}}
+    infer = settings_infer(cfg.infer, preset)
+    assert (infer.shifts, infer.tile_width) == (3, 0.4)
+    assert (infer.turns, infer.bandwidth, infer.bandwidth_unit) == (2, cfg.infer.bandwidth, "m")
 
 
 def test_the_kept_weights_are_the_moving_average_of_every_step(monkeypatch):

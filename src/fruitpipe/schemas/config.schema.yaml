@@ -903,3 +903,15 @@ $defs:
               stores it with the bandwidth chosen under it: inference runs a checkpoint with its
               own turns.
             default: 2
+          shifts:
+            type: integer
+            minimum: 1
+            maximum: 8
+            description: >-
+              Voxel grids per view, the j-th offset by j/shifts of a voxel along each axis,
+              whose outputs are averaged with the turns' (1 - one grid, as the reference). A
+              point near a voxel's face is seen from both sides of it, which steadies the fruit
+              boundary and the predicted centres. Like the tiles, it is read from the settings
+              at inference, not from the checkpoint: the bandwidth, in the row's centre extents
+              measured under the same views, carries over (docs/segmentation.md).
+            default: 2

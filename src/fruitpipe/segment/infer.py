@@ -67,9 +67,14 @@ def turn_matrices(turns: int) -> list[np.ndarray]:
     return [np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) for c, s in zip(cos, sin)]
 
 
+def grid_shifts(shifts: int, voxel_size: float) -> list[np.ndarray]:
+    """Offsets of the voxel grid, ``j / shifts`` of a voxel along each axis, j = 0 … shifts - 1 (m)."""
+    return [np.full(3, voxel_size * j / shifts) for j in range(shifts)]
+
+
 @torch.no_grad()
 def predict_tiles(
-    net: PanopticNet, xyz: np.ndarray, rgb: np.ndarray, tiles: list[Tile], turns: int = 1
+    net: PanopticNet, xyz: np.ndarray, rgb: np.ndarray, tiles: list[Tile], turns: int = 1, shifts: int = 1
 ) -> list[TileOutput]:
     """Run the network on every tile (centred like the training crops).
 
@@ -77,10 +82,14 @@ def predict_tiles(
     was trained on: yaw is an augmentation), and the fruit probability and the centre offsets,
     turned back, are averaged over the views. A sparse network is not rotation invariant (the
     voxel grid is not), so the views disagree where it is unsure; averaging them steadies the
-    predicted centres that mean shift clusters."""
+    predicted centres that mean shift clusters. With ``shifts`` > 1 each view is also seen on
+    voxel grids moved by fractions of a voxel (training crops fall on the grid anywhere): every
+    point, one near a voxel's face most of all, is judged with other neighbours each time."""
     net.eval()
     outputs = []
     rotations = turn_matrices(turns)
+    offsets = grid_shifts(shifts, net.cfg.voxel_size) if shifts > 1 else [np.zeros(3)]
+    views = len(rotations) * len(offsets)
     for tile in tiles:
         pts = xyz[tile.points]
         if len(pts) == 0:
@@ -91,10 +100,12 @@ def predict_tiles(
         prob = np.zeros(len(pts))
         offset = np.zeros((len(pts), 3))
         for rotation in rotations:
-            logits, offsets = net(torch.from_numpy((local @ rotation.T).astype(np.float32)), colour)
-            prob += torch.softmax(logits, dim=1)[:, 1].numpy()
-            offset += offsets.numpy().astype(np.float64) @ rotation
-        outputs.append(TileOutput(tile, (prob / turns).astype(np.float32), pts + offset / turns, pts))
+            turned = local @ rotation.T
+            for shift in offsets:
+                logits, moves = net(torch.from_numpy((turned + shift).astype(np.float32)), colour)
+                prob += torch.softmax(logits, dim=1)[:, 1].numpy()
+                offset += moves.numpy().astype(np.float64) @ rotation
+        outputs.append(TileOutput(tile, (prob / views).astype(np.float32), pts + offset / views, pts))
     return outputs
 
 
@@ -190,7 +201,7 @@ def segment_row(
     """Instances of a whole row, with the time split between network and clustering."""
     u, tiles = row_tiles(xyz, cfg)
     start = time.perf_counter()
-    outputs = predict_tiles(net, xyz, rgb, tiles, cfg.turns)
+    outputs = predict_tiles(net, xyz, rgb, tiles, cfg.turns, cfg.shifts)
     mid = time.perf_counter()
     scale = unit_metres(outputs, cfg)  # measured once, for the clustering and the report
     instance, confidence = cluster_and_stitch(u, outputs, bandwidth, cfg, scale)

@@ -10,7 +10,7 @@ configures the baseline and ``segment.evaluate`` the metric.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
 from fruitpipe.errors import FruitpipeError
@@ -58,6 +58,7 @@ class InferConfig:
     bandwidth_unit: str  # "m", "centre_spread" or "centre_extent" (multiples of the row's; segment/infer.py)
     min_cluster_points: int
     turns: int  # views per tile, turned about the vertical axis, whose outputs are averaged
+    shifts: int  # voxel grids per view, offset by 1/shifts of a voxel along each axis, averaged too
 
     def __post_init__(self) -> None:
         if not 0 <= self.tile_overlap < self.tile_width:
@@ -131,6 +132,19 @@ def select_preset(section: Mapping[str, Any]) -> tuple[str, Mapping[str, Any]]:
     if name not in presets:
         raise FruitpipeError(f"segment.preset: unknown preset {name!r} (have: {', '.join(presets)})")
     return name, presets[name]
+
+
+# What inference takes from the settings rather than the checkpoint: none of it is what the network
+# learned or what its bandwidth was chosen with (the unit, the bandwidth and the turns).
+SETTINGS_INFER = ("tile_width", "tile_overlap", "seam_margin", "min_cluster_points", "shifts")
+
+
+def settings_infer(trained: InferConfig, preset: Mapping[str, Any]) -> InferConfig:
+    """A checkpoint's inference config with :data:`SETTINGS_INFER` from ``preset``'s ``infer`` block.
+
+    Grid shifts leave a fruit's predicted centres where they were on average, and the bandwidth is
+    a multiple of the row's centre extent measured under the same views, so it carries over."""
+    return replace(trained, **{key: preset["infer"][key] for key in SETTINGS_INFER})
 
 
 def classical_config(values: Mapping[str, Any] | None) -> ClassicalConfig:

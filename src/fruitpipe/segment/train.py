@@ -96,8 +96,8 @@ def _score(
 
 
 def _predict(net: PanopticNet, rows: list[_ValRow], cfg: SegmentConfig) -> list[list[TileOutput]]:
-    """The network's outputs on every val row's tiles, with the preset's test-time turns."""
-    return [predict_tiles(net, r.xyz, r.rgb, r.tiles, cfg.infer.turns) for r in rows]
+    """The network's outputs on every val row's tiles, with the preset's test-time views."""
+    return [predict_tiles(net, r.xyz, r.rgb, r.tiles, cfg.infer.turns, cfg.infer.shifts) for r in rows]
 
 
 def _val_pq(
@@ -285,7 +285,7 @@ def reselect_bandwidth(
     config = to_dict(cfg)
     config["infer"] = {
         **config["infer"],
-        **{k: infer[k] for k in ("bandwidth_unit", "bandwidth", "bandwidth_grid", "turns")},
+        **{k: infer[k] for k in ("bandwidth_unit", "bandwidth", "bandwidth_grid", "turns", "shifts")},
     }
     cfg = segment_config(config, "segment infer")
     bandwidth, table = select_bandwidth(net, _val_rows(val, cfg), cfg, min_points)
@@ -305,6 +305,8 @@ def load_segmenter(checkpoint: dict) -> tuple[PanopticNet, SegmentConfig, float]
         config = {**config, "infer": {**config["infer"], "bandwidth_unit": "m"}}
     if "turns" not in config["infer"]:  # before test-time turns: its bandwidth was chosen on one view
         config = {**config, "infer": {**config["infer"], "turns": 1}}
+    if "shifts" not in config["infer"]:  # before grid shifts: one voxel grid
+        config = {**config, "infer": {**config["infer"], "shifts": 1}}
     if "position" not in config["model"]:  # before the choice: the tile-centred xyz
         config = {**config, "model": {**config["model"], "position": "tile"}}
     cfg = segment_config(config, "checkpoint config")

@@ -1,7 +1,8 @@
 """``fruitpipe segment infer``: segment a whole row with the trained network.
 
-Tiles and stitching come from the selected preset's ``infer`` block in ``--settings``
-(they may change without retraining); the mean-shift bandwidth is the checkpoint's.
+Tiles, stitching and the voxel grids per view come from the selected preset's ``infer`` block in
+``--settings`` (they may change without retraining); the mean-shift bandwidth and the turns are
+the checkpoint's.
 """
 
 from __future__ import annotations
@@ -13,7 +14,6 @@ from fruitpipe.settings import add_settings_argument
 
 NAME = "infer"
 HELP = "segment a whole row with the trained network"
-INFER_OVERRIDES = ("tile_width", "tile_overlap", "seam_margin", "min_cluster_points")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -25,13 +25,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import dataclasses
-
     from fruitpipe.io.points import read_points
     from fruitpipe.log import log, timed
     from fruitpipe.segment.infer import segment_row
     from fruitpipe.segment.predictions import write_predictions
-    from fruitpipe.segment.settings import select_preset
+    from fruitpipe.segment.settings import select_preset, settings_infer
     from fruitpipe.segment.train import check_fits, load_checkpoint
     from fruitpipe.settings import read_settings
     from fruitpipe.torch_setup import configure_torch
@@ -40,9 +38,7 @@ def run(args: argparse.Namespace) -> int:
     net, cfg, bandwidth = load_checkpoint(args.model)
     name, preset = select_preset(read_settings(args.settings, "segment infer")["segment"])
     check_fits(args.model, cfg, preset["model"], f"segment.presets.{name}.model")
-    # Tiles and stitching come from the settings (they may change without retraining); the
-    # mean-shift bandwidth is the one the checkpoint's validation chose.
-    infer = dataclasses.replace(cfg.infer, **{key: preset["infer"][key] for key in INFER_OVERRIDES})
+    infer = settings_infer(cfg.infer, preset)
     points = read_points(args.points)
     with timed(f"segmenting {len(points)} points"):
         pred = segment_row(net, points.xyz, points.rgb, infer, bandwidth)
