@@ -21,6 +21,13 @@ class LocalFunction(torch.nn.Module):
         return logits, -0.5 * local + torch.tensor(self.CONSTANT)
 
 
+def one_tile_scene(seed: int, n: int):
+    """``n`` points in one tile: xyz, colours, the tiles, and the points about the tile's middle."""
+    xyz = np.random.default_rng(seed).uniform(-0.05, 0.05, size=(n, 3)) + [1.0, 2.0, 0.5]
+    local = xyz - (xyz.min(axis=0) + xyz.max(axis=0)) / 2
+    return xyz, np.zeros((n, 3), np.uint8), make_tiles(xyz[:, 0], 10.0, 1.0), local
+
+
 def test_turns_are_exact_rotations_about_the_vertical():
     assert np.array_equal(turn_matrices(1)[0], np.eye(3))
     half = turn_matrices(2)
@@ -38,11 +45,7 @@ def test_the_views_are_turned_back_and_averaged():
     # middle. Its fruit probability is sigmoid(-x), so the mean is 1/2 everywhere; its offset,
     # turned back, is (-x/2 - a, -y/2 - b, -z/2 + c): the part that turns with the tile stays, the
     # constant horizontal part (a, b), which no turned view agrees on, cancels.
-    rng = np.random.default_rng(0)
-    xyz = rng.uniform(-0.05, 0.05, size=(40, 3)) + [1.0, 2.0, 0.5]
-    rgb = np.zeros((40, 3), np.uint8)
-    tiles = make_tiles(xyz[:, 0], 10.0, 1.0)
-    local = xyz - (xyz.min(axis=0) + xyz.max(axis=0)) / 2
+    xyz, rgb, tiles, local = one_tile_scene(seed=0, n=40)
     a, b, c = LocalFunction.CONSTANT
 
     (once,) = predict_tiles(LocalFunction(), xyz, rgb, tiles, turns=1)
@@ -82,11 +85,7 @@ def test_the_shifted_grids_are_averaged_and_leave_the_offsets():
     # Hand case: a point at place f along x in its voxel has place (f + 1/2) mod 1 on the grid
     # moved by half a voxel, so with two shifts its probability is the mean of the two sigmoids;
     # the offset does not depend on the grid, so the centre stays point + offset.
-    rng = np.random.default_rng(1)
-    xyz = rng.uniform(-0.05, 0.05, size=(30, 3)) + [1.0, 2.0, 0.5]
-    rgb = np.zeros((30, 3), np.uint8)
-    tiles = make_tiles(xyz[:, 0], 10.0, 1.0)
-    local = xyz - (xyz.min(axis=0) + xyz.max(axis=0)) / 2
+    xyz, rgb, tiles, local = one_tile_scene(seed=1, n=30)
     place = np.mod(local[:, 0] / 0.01, 1.0)
     sigmoid = 1 / (1 + np.exp(-np.array([place, np.mod(place + 0.5, 1.0)])))
 
