@@ -17,8 +17,8 @@ another way, sharing no geometry, colour or scanner code with ``fruitpipe.synth`
 Per row, the draws below come from the row's seed (documented ranges; not the family's).
 Scored as the workflow scores (the evaluator of ``fruitpipe segment evaluate``, fruit with at
 least ``segment.evaluate.min_points`` points), with the shipped model, its own turns and
-bandwidth and the config's grid shifts. Prints per row: points, fruit, predicted segments, fruit PQ / SQ / RQ, and the
-share of the leaf and stem points the segmenter calls fruit.
+bandwidth and the config's grid shifts. Prints per row: points, fruit, predicted segments,
+fruit PQ / SQ / RQ, and the share of the leaf and stem points the segmenter calls fruit.
 """
 
 from __future__ import annotations
