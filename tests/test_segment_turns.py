@@ -15,6 +15,7 @@ class LocalFunction(torch.nn.Module):
     """A stand-in network with hand-known outputs: fruit logit x, offset -local/2 + (a, b, c)."""
 
     CONSTANT = (0.01, 0.02, 0.03)
+    cfg = SimpleNamespace(voxel_size=0.01)
 
     def forward(self, local: torch.Tensor, colour: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         logits = torch.stack([torch.zeros_like(local[:, 0]), local[:, 0]], dim=1)

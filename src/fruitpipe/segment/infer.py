@@ -88,7 +88,7 @@ def predict_tiles(
     net.eval()
     outputs = []
     rotations = turn_matrices(turns)
-    offsets = grid_shifts(shifts, net.cfg.voxel_size) if shifts > 1 else [np.zeros(3)]
+    offsets = grid_shifts(shifts, net.cfg.voxel_size)
     views = len(rotations) * len(offsets)
     for tile in tiles:
         pts = xyz[tile.points]
