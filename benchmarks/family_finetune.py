@@ -10,7 +10,8 @@ lr0, the preset's other knobs, the shipped bandwidth kept; week1 trains, week2 s
 shipped weights scored first), and fruit PQ of weeks 3 onwards is printed per season for the
 shipped and the fine-tuned weights. ``--both-weeks`` fine-tunes on week1 and week2 and keeps the
 last weights (no selection); ``--scratch`` also trains the preset from nothing on the pair, as
-``models: train`` does. The workflow's figures come from ``reid_family.py``; this one takes minutes.
+``models: train`` does, and says which of the two val keeps (``models.finetune.segment_scratch``).
+The workflow's figures come from ``reid_family.py``; this one takes minutes.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from checkpoint import ROOT, config_and_checkpoint
 
 from fruitpipe.io.points import PointTable
 from fruitpipe.metrics.panoptic import PanopticEvaluator
+from fruitpipe.segment.adapt import better_on_val, kept_val_pq
 from fruitpipe.segment.infer import segment_row
 from fruitpipe.segment.model import PanopticNet
 from fruitpipe.segment.settings import SegmentConfig, segment_config, select_preset
@@ -55,6 +57,16 @@ def fruit_pq(
     return 100 * evaluator.scores()["fruit"].pq
 
 
+def training_settings(config: dict) -> tuple[SegmentConfig, SegmentConfig]:
+    """(from scratch, fine-tuning): the preset's settings, and the same at ``models.finetune``'s
+    epochs and lr0, as ``models: train`` and ``models: finetune`` train."""
+    section, budget = config["segment"], config["models"]["finetune"]
+    name, preset = select_preset(section)
+    scratch = segment_config(preset, f"segment.presets.{name}")
+    train = dataclasses.replace(scratch.train, epochs=budget["segment_epochs"], lr=budget["segment_lr"])
+    return scratch, dataclasses.replace(scratch, train=train)
+
+
 def trained(result: TrainResult, cfg: SegmentConfig) -> PanopticNet:
     """The network of a training result, in eval mode."""
     net = PanopticNet(cfg.model)
@@ -76,17 +88,14 @@ def main() -> None:
         parser.error("--seasons must be at least 1 and --sessions at least 3")
     config, shipped, shipped_cfg, bandwidth = config_and_checkpoint(parser, args.model)
     configure_torch(args.threads)
-    section, budget = config["segment"], config["models"]["finetune"]
-    min_points = section["evaluate"]["min_points"]
-    name, preset = select_preset(section)
-    scratch_cfg = segment_config(preset, f"segment.presets.{name}")
-    tune_cfg = dataclasses.replace(
-        scratch_cfg, train=dataclasses.replace(scratch_cfg.train, epochs=budget["segment_epochs"],
-                                               lr=budget["segment_lr"])
-    )  # fmt: skip
+    min_points = config["segment"]["evaluate"]["min_points"]
+    scratch_cfg, tune_cfg = training_settings(config)
     start = {k: v.clone() for k, v in shipped.state_dict().items()}
     rows = []
-    print("season  shipped  fine-tuned (epoch kept)" + ("  scratch" if args.scratch else ""))
+    print(
+        "season  shipped  fine-tuned (epoch kept)"
+        + ("  scratch  (val fine-tuned / scratch: kept)" if args.scratch else "")
+    )
     for seed in role_seeds(args.role, args.seasons):
         tables = season_tables(seed, args.role, config, args.sessions)
         scored = tables[2:]
@@ -96,10 +105,12 @@ def main() -> None:
         row.append(fruit_pq(trained(result, tune_cfg), tune_cfg, bandwidth, scored, min_points))
         line = f"{seed}  {row[0]:7.1f}  {row[1]:10.1f} ({result.epoch})"
         if args.scratch:
-            result = train_segmenter(tables[:1], tables[1:2], scratch_cfg, min_points)
-            net = trained(result, scratch_cfg)
-            row.append(fruit_pq(net, scratch_cfg, result.bandwidth, scored, min_points))
-            line += f"  {row[2]:7.1f}"
+            fresh = train_segmenter(tables[:1], tables[1:2], scratch_cfg, min_points)
+            row.append(
+                fruit_pq(trained(fresh, scratch_cfg), scratch_cfg, fresh.bandwidth, scored, min_points)
+            )
+            kept = "scratch" if better_on_val(result, fresh) is fresh else "fine-tuned"
+            line += f"  {row[2]:7.1f}  (val {kept_val_pq(result):.1f} / {kept_val_pq(fresh):.1f}: {kept})"
         rows.append(row)
         print(line, flush=True)
     print("mean    " + "  ".join(f"{v:7.1f}" for v in np.mean(rows, axis=0)))

@@ -134,9 +134,9 @@ def stem(start: np.ndarray, end: np.ndarray, sag: float, radius: float, colour: 
     return Surface(centre + jitter, np.tile(colour, (n, 1)), np.zeros(n, dtype=np.int64), np.full(n, 1))
 
 
-def plant_row(length: float, rng: np.random.Generator, **fixed: object) -> tuple[list[Surface], dict]:
-    """Gutter, plants and fruit of one row; the row's draws (``fixed`` replaces some)."""
-    draws = {
+def row_draws(rng: np.random.Generator) -> dict:
+    """What one row draws for its plants and fruit as a whole (a site shares them)."""
+    return {
         "gutter_height": rng.uniform(0.8, 1.2),
         "gutter_width": rng.uniform(0.18, 0.3),
         "plant_spacing": rng.uniform(0.18, 0.3),
@@ -148,7 +148,11 @@ def plant_row(length: float, rng: np.random.Generator, **fixed: object) -> tuple
         "fruit_radius": rng.uniform(0.007, 0.02),
         "red": rng.uniform([0.6, 0.03, 0.05], [0.95, 0.22, 0.2]),
     }
-    draws.update(fixed)
+
+
+def plant_row(length: float, rng: np.random.Generator, **fixed: object) -> tuple[list[Surface], dict]:
+    """Gutter, plants and fruit of one row; the row's draws (``fixed`` replaces some)."""
+    draws = {**row_draws(rng), **fixed}
     h, w = draws["gutter_height"], draws["gutter_width"]
     surfaces = [gutter(length, h, w, rng.uniform(0.12, 0.2), rng)]
     instance = 0
@@ -182,17 +186,28 @@ def plant_row(length: float, rng: np.random.Generator, **fixed: object) -> tuple
     return surfaces, draws
 
 
-def scan(surfaces: list[Surface], length: float, rng: np.random.Generator) -> Surface:
-    """What tripods on both sides of the row return: one point per angular pixel, the nearest."""
+def scanner_draws(rng: np.random.Generator, length: float) -> dict:
+    """The scanner of one scan: angular step, tripod distance, height and places, range noise."""
+    return {
+        "step": np.radians(rng.uniform(0.06, 0.18)),
+        "distance": rng.uniform(0.7, 1.4),
+        "height": rng.uniform(1.2, 2.0),
+        "along": [rng.uniform(0, length, int(rng.integers(1, 3))) for _ in range(2)],
+        "noise": rng.uniform(0.0003, 0.0015),
+    }
+
+
+def scan(surfaces: list[Surface], length: float, rng: np.random.Generator, **fixed: object) -> Surface:
+    """What tripods on both sides of the row return: one point per angular pixel, the nearest
+    (``fixed`` replaces some of the scanner's draws)."""
     xyz = np.concatenate([s.xyz for s in surfaces])
     rgb = np.concatenate([s.rgb for s in surfaces])
     instance = np.concatenate([s.instance for s in surfaces])
     part = np.concatenate([s.part for s in surfaces])
-    step = np.radians(rng.uniform(0.06, 0.18))
-    distance, height = rng.uniform(0.7, 1.4), rng.uniform(1.2, 2.0)
-    along = [rng.uniform(0, length, int(rng.integers(1, 3))) for _ in range(2)]
-    positions = [np.array([x, side * distance, height]) for side, xs in zip((-1.0, 1.0), along) for x in xs]
-    noise = rng.uniform(0.0003, 0.0015)
+    draws = {**scanner_draws(rng, length), **fixed}
+    step, distance, height, noise = (draws[k] for k in ("step", "distance", "height", "noise"))
+    pairs = zip((-1.0, 1.0), draws["along"])
+    positions = [np.array([x, side * distance, height]) for side, xs in pairs for x in xs]
     kept = []
     for origin in positions:
         ray = xyz - origin

@@ -8,6 +8,8 @@
 #   shipped_model(stage)       the shipped file (models/ in the repository).
 #   init_inputs(stage)         input function: [shipped file] when the stage fine-tunes, else [] (for input:).
 #   init_args(stage)           "--init FILE" when the stage fine-tunes, else "" (for params:).
+#   scratch_args()             "--scratch-epochs E --scratch-lr L" (the preset's) when the segmenter
+#                              fine-tunes and models.finetune.segment_scratch is on, else "".
 #   training_settings(stage, *keys)  step_settings(*keys), with models.finetune's training
 #                              length when the stage fine-tunes.
 #
@@ -89,6 +91,15 @@ def init_inputs(stage):
 
 def init_args(stage):
     return f"--init {shlex.quote(shipped_model(stage))}" if MODEL_CHOICE[stage] == "finetune" else ""
+
+
+def scratch_args():
+    """The preset's from-scratch length for the segmenter's rival training beside fine-tuning
+    (models.finetune.segment_scratch), or ""."""
+    if MODEL_CHOICE["segmenter"] != "finetune" or not config["models"]["finetune"]["segment_scratch"]:
+        return ""
+    preset = config["segment"]["presets"][config["segment"]["preset"]]["train"]
+    return f"--scratch-epochs {int(preset['epochs'])} --scratch-lr {float(preset['lr'])!r}"
 
 
 def training_settings(stage, *keys):

@@ -21,6 +21,7 @@ rule segment_train:
         settings=training_settings("segmenter", "segment.preset", SEGMENT_PRESET, "segment.evaluate"),
         seed=config["seed"],
         init=init_args("segmenter"),
+        scratch=scratch_args(),
     threads: 2
     resources:
         mem_mb=6000,
@@ -29,7 +30,7 @@ rule segment_train:
     shell:
         "fruitpipe segment train --train {input.train:q} --val {input.val:q}"
         " --settings {params.settings:q} --seed {params.seed} --threads {threads} {params.init}"
-        " --out {output.model:q}"
+        " {params.scratch} --out {output.model:q}"
         " --bandwidth-table {output.bandwidth:q} 2> {log:q}"
 
 

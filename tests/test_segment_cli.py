@@ -203,6 +203,11 @@ def test_bad_inputs_give_one_line_and_no_output(rows, capsys):
             ],
             "segment.presets.cpu.model: Additional properties are not allowed ('voxel' was unexpected)",
         ),
+        (
+            ["segment", "train", "--train", str(p["train"]), "--scratch-epochs", "2", "--scratch-lr", "0.01"]
+            + ["--out", str(out), "--bandwidth-table", str(out)],
+            "--scratch-epochs and --scratch-lr go together, with --init",
+        ),
     ]
     for argv, message in cases:
         assert main(argv) == 2

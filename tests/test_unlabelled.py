@@ -108,12 +108,15 @@ def test_a_partly_labelled_sheet_fine_tunes_on_its_pair_and_scores_its_labelled_
     for rule, shipped in fine_tuned.items():
         commands[rule] = next(line for line in proc.stdout.splitlines() if f"fruitpipe {rule} " in line)
         assert f"--init {SHIPPED / shipped}" in commands[rule], commands[rule]
+    # Beside fine-tuning, the segmenter trains from nothing at the preset's length (cpu: 16, 0.005).
+    assert "--scratch-epochs 16 --scratch-lr 0.005 " in commands["segment train"], commands["segment train"]
     # Fine-tuning trains for models.finetune's length and lr, not the from-scratch ones.
-    budget = {"segment_epochs": 3, "matcher_steps": 7, "segment_lr": 0.0002}
+    budget = {"segment_epochs": 3, "matcher_steps": 7, "segment_lr": 0.0002, "segment_scratch": False}
     write_config(
         tmp_path, tmp_path / "sheet.tsv", **{**AUTO, "models": {**AUTO["models"], "finetune": budget}}
     )
     proc = run_snakemake(tmp_path, "--dry-run", "--printshellcmds")
+    assert "--scratch-epochs" not in proc.stdout
     for rule in ("segment train", "reid train"):
         settings = planned_settings(proc.stdout, rule)
         if rule == "segment train":

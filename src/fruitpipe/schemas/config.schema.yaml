@@ -641,6 +641,15 @@ properties:
             type: number
             exclusiveMinimum: 0
             default: 0.0005
+          segment_scratch:
+            description: >
+              Beside fine-tuning, also train the segmenter preset from nothing on the same
+              sessions (its own epochs and lr0) and keep whichever scores the higher val fruit PQ.
+              A row like the pretraining rows keeps the fine-tuned weights; on rows of another
+              kind one labelled week trained a better network from nothing than the shipped
+              weights could be moved to (docs/models.md). Costs the from-scratch training time.
+            type: boolean
+            default: true
           matcher_steps:
             description: Steps of the matcher's fine-tuning (the from-scratch length is matcher.train.steps).
             type: integer

@@ -1,7 +1,9 @@
 """``fruitpipe segment train``: fit the sparse U-Net on train sessions, select it on val sessions.
 
 Reads the selected preset and ``segment.evaluate`` from ``--settings``; writes the kept
-checkpoint and the table of the mean-shift bandwidth grid on val.
+checkpoint and the table of the mean-shift bandwidth grid on val. With ``--init`` it fine-tunes
+that checkpoint, and with ``--scratch-epochs`` also trains from nothing and keeps the better on val
+(:mod:`fruitpipe.segment.adapt`).
 """
 
 from __future__ import annotations
@@ -23,13 +25,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="checkpoint to write (results/models/segmenter.pt)")
     parser.add_argument("--bandwidth-table", required=True, help="CSV of the bandwidth grid on val")
     parser.add_argument("--init", help="checkpoint to start from (fine-tuning, e.g. models/segmenter.pt)")
+    parser.add_argument("--scratch-epochs", type=int, help="with --init: also train from nothing for this "
+                        "many epochs (at --scratch-lr) and keep whichever scores better on val")  # fmt: skip
+    parser.add_argument("--scratch-lr", type=float, help="lr0 of the training from nothing")
 
 
 def run(args: argparse.Namespace) -> int:
     import pandas as pd
 
+    from fruitpipe.errors import input_error
     from fruitpipe.io.atomic import atomic_path
     from fruitpipe.log import log, timed
+    from fruitpipe.segment.adapt import finetune_or_scratch, from_scratch
     from fruitpipe.segment.predictions import labelled_points
     from fruitpipe.segment.settings import bandwidth_text, segment_config, select_preset
     from fruitpipe.segment.train import check_fits, inherited_bandwidth, load_checkpoint, train_segmenter
@@ -41,6 +48,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = segment_config(preset, f"segment.presets.{name}")
     cfg.train.seed = args.seed
     configure_torch(args.threads)
+    if (args.scratch_epochs is None) != (args.scratch_lr is None) or (args.scratch_epochs and not args.init):
+        raise input_error("segment train", "--scratch-epochs and --scratch-lr go together, with --init")
     init, init_bandwidth = None, None
     if args.init:
         start, start_cfg, start_bandwidth = load_checkpoint(args.init)
@@ -49,8 +58,15 @@ def run(args: argparse.Namespace) -> int:
         init_bandwidth = inherited_bandwidth(args.init, start_cfg, start_bandwidth, cfg)
     train = [labelled_points(p) for p in args.train]
     val = [labelled_points(p) for p in args.val]
+    min_points = section["evaluate"]["min_points"]
     with timed(f"training on {len(train)} session(s), validating on {len(val)}"):
-        result = train_segmenter(train, val, cfg, section["evaluate"]["min_points"], init, init_bandwidth)
+        if init is None:
+            result = train_segmenter(train, val, cfg, min_points)
+        else:
+            scratch = None
+            if args.scratch_epochs is not None:
+                scratch = from_scratch(cfg, args.scratch_epochs, args.scratch_lr)
+            result = finetune_or_scratch(train, val, cfg, scratch, min_points, init, init_bandwidth)
     unit = result.config.infer.bandwidth_unit
     log.info(
         "kept epoch %d (val fruit PQ %.2f), bandwidth %s, %.1f s",
