@@ -1,7 +1,7 @@
-"""The shipped segmenter fine-tuned on one labelled row of a site the pretraining never saw.
+"""The segmenter adapted to one labelled row of a site the pretraining never saw.
 
 usage: python benchmarks/foreign_site.py [--sites 4] [--rows 4] [--row-length 1.0] [--first-site 0]
-                                         [--scratch] [--epochs E] [--lr LR] [--val-every V]
+                                         [--epochs E] [--lr LR] [--val-every V]
                                          [--model models/segmenter.pt]
 
 On members of the season family (``family_finetune.py``) fine-tuning has little to add: the
@@ -14,8 +14,9 @@ differ in every plant, fruit, ripeness, tripod place and light, as the weeks of 
 row do. Row 0 trains and row 1 selects, as a season's labelled pair does in ``models: finetune``
 (config ``models.finetune``: its epochs and lr0, the shipped weights scored first, the shipped
 bandwidth kept; ``--epochs``, ``--lr`` and ``--val-every`` replace its length, lr0 and selection
-interval); rows 2 onwards are scored. Prints fruit PQ per site of the shipped, the
-fine-tuned (epoch kept) and, with ``--scratch``, the preset trained from nothing on rows 0–1.
+interval), and the preset is trained from nothing on the same rows; rows 2 onwards are scored.
+Prints fruit PQ per site of the shipped, the fine-tuned (epoch kept) and the new weights, with
+their val PQ, and of the one val keeps, as ``models.finetune.segment_scratch`` does.
 """
 
 from __future__ import annotations
