@@ -208,6 +208,20 @@ def test_bad_inputs_give_one_line_and_no_output(rows, capsys):
             + ["--out", str(out), "--bandwidth-table", str(out)],
             "--scratch-epochs and --scratch-lr go together, with --init",
         ),
+        (
+            [
+                "segment",
+                "train",
+                "--train",
+                str(p["train"]),
+                "--init",
+                str(p["train"]),
+                "--scratch-epochs",
+                "2",
+            ]
+            + ["--scratch-lr", "-0.01", "--out", str(out), "--bandwidth-table", str(out)],
+            "--scratch-epochs must be at least 1 and --scratch-lr positive, got 2 and -0.01",
+        ),
     ]
     for argv, message in cases:
         assert main(argv) == 2

@@ -30,10 +30,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scratch-lr", type=float, help="lr0 of the training from nothing")
 
 
+def check_scratch_length(args: argparse.Namespace) -> None:
+    """Refuse a from-scratch length that is half given, without ``--init`` or not positive, before
+    minutes of fine-tuning run into it."""
+    from fruitpipe.errors import input_error
+
+    epochs, lr = args.scratch_epochs, args.scratch_lr
+    if epochs is None and lr is None:
+        return
+    if epochs is None or lr is None or not args.init:
+        raise input_error("segment train", "--scratch-epochs and --scratch-lr go together, with --init")
+    if epochs < 1 or lr <= 0:
+        raise input_error("segment train", f"--scratch-epochs must be at least 1 and --scratch-lr positive, "
+                          f"got {epochs} and {lr:g}")  # fmt: skip
+
+
 def run(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from fruitpipe.errors import input_error
     from fruitpipe.io.atomic import atomic_path
     from fruitpipe.log import log, timed
     from fruitpipe.segment.adapt import finetune_or_scratch, from_scratch
@@ -48,8 +62,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = segment_config(preset, f"segment.presets.{name}")
     cfg.train.seed = args.seed
     configure_torch(args.threads)
-    if (args.scratch_epochs is None) != (args.scratch_lr is None) or (args.scratch_epochs and not args.init):
-        raise input_error("segment train", "--scratch-epochs and --scratch-lr go together, with --init")
+    check_scratch_length(args)
     init, init_bandwidth = None, None
     if args.init:
         start, start_cfg, start_bandwidth = load_checkpoint(args.init)
