@@ -150,6 +150,48 @@ def row_draws(rng: np.random.Generator) -> dict:
     }
 
 
+def leaves(crown: np.ndarray, draws: dict, rng: np.random.Generator) -> list[Surface]:
+    """One plant's trifoliate leaves on curved petioles from ``crown``."""
+    surfaces = []
+    for _ in range(draws["leaves"]):
+        azimuth, rise = rng.uniform(0, 2 * np.pi), draws["leaf_rise"] * rng.uniform(0.6, 1.0)
+        reach = rng.uniform(0.08, 0.22)
+        tip = crown + reach * np.array([np.cos(azimuth), np.sin(azimuth), rise])
+        surfaces.append(stem(crown, tip, 0.03, 0.0015, np.array([0.3, 0.45, 0.18]), rng))
+        out = np.array([np.cos(azimuth), np.sin(azimuth), rng.uniform(-0.6, 0.3)])
+        for turn in (-0.7, 0.0, 0.7):
+            c, s = np.cos(turn), np.sin(turn)
+            direction = np.array([c * out[0] - s * out[1], s * out[0] + c * out[1], out[2]])
+            size = draws["leaflet_length"] * rng.uniform(0.8, 1.15)
+            colour = draws["leaf_green"] if rng.random() > 0.08 else np.array([0.55, 0.4, 0.12])
+            surfaces.append(leaflet(tip, direction, size, size * rng.uniform(0.55, 0.85),
+                                    rng.uniform(0.05, 0.5), colour, rng))  # fmt: skip
+    return surfaces
+
+
+@dataclass
+class Hanging:
+    """Where one fruit hangs: its pedicel from ``edge`` (the gutter's rim) to ``top``."""
+
+    edge: np.ndarray
+    top: np.ndarray
+    radius: float
+    axis: np.ndarray
+    ripeness: float
+
+
+def hanging(x: float, draws: dict, rng: np.random.Generator) -> Hanging:
+    """A fruit of the plant at ``x``, hanging over either edge of the gutter."""
+    h, w = draws["gutter_height"], draws["gutter_width"]
+    side = rng.choice([-1.0, 1.0])
+    edge = np.array([x + rng.normal(0, 0.05), side * (w / 2 + rng.uniform(0.0, 0.04)), h])
+    drop = rng.uniform(0.02, 0.25)
+    top = edge + np.array([rng.normal(0, 0.02), side * rng.uniform(0, 0.05), -drop])
+    radius = draws["fruit_radius"] * rng.uniform(0.5, 1.3)
+    axis = np.array([rng.normal(0, 0.3), side * rng.uniform(0, 0.4), -1.0])
+    return Hanging(edge, top, radius, axis, rng.beta(0.8, 0.8))
+
+
 def plant_row(length: float, rng: np.random.Generator, **fixed: object) -> tuple[list[Surface], dict]:
     """Gutter, plants and fruit of one row; the row's draws (``fixed`` replaces some)."""
     draws = {**row_draws(rng), **fixed}
@@ -158,30 +200,12 @@ def plant_row(length: float, rng: np.random.Generator, **fixed: object) -> tuple
     instance = 0
     for x in np.arange(draws["plant_spacing"] / 2, length, draws["plant_spacing"]):
         crown = np.array([x + rng.normal(0, 0.01), rng.normal(0, 0.02), h + 0.03])
-        for _ in range(draws["leaves"]):
-            azimuth, rise = rng.uniform(0, 2 * np.pi), draws["leaf_rise"] * rng.uniform(0.6, 1.0)
-            reach = rng.uniform(0.08, 0.22)
-            tip = crown + reach * np.array([np.cos(azimuth), np.sin(azimuth), rise])
-            surfaces.append(stem(crown, tip, 0.03, 0.0015, np.array([0.3, 0.45, 0.18]), rng))
-            out = np.array([np.cos(azimuth), np.sin(azimuth), rng.uniform(-0.6, 0.3)])
-            for turn in (-0.7, 0.0, 0.7):
-                c, s = np.cos(turn), np.sin(turn)
-                direction = np.array([c * out[0] - s * out[1], s * out[0] + c * out[1], out[2]])
-                size = draws["leaflet_length"] * rng.uniform(0.8, 1.15)
-                colour = draws["leaf_green"] if rng.random() > 0.08 else np.array([0.55, 0.4, 0.12])
-                surfaces.append(leaflet(tip, direction, size, size * rng.uniform(0.55, 0.85),
-                                        rng.uniform(0.05, 0.5), colour, rng))  # fmt: skip
+        surfaces += leaves(crown, draws, rng)
         for _ in range(draws["fruit_per_plant"]):
-            side = rng.choice([-1.0, 1.0])
-            edge = np.array([x + rng.normal(0, 0.05), side * (w / 2 + rng.uniform(0.0, 0.04)), h])
-            drop = rng.uniform(0.02, 0.25)
-            top = edge + np.array([rng.normal(0, 0.02), side * rng.uniform(0, 0.05), -drop])
-            radius = draws["fruit_radius"] * rng.uniform(0.5, 1.3)
-            axis = np.array([rng.normal(0, 0.3), side * rng.uniform(0, 0.4), -1.0])
-            ripeness = rng.beta(0.8, 0.8)
+            f = hanging(x, draws, rng)
             instance += 1
-            surfaces.append(stem(edge, top, 0.01, 0.001, np.array([0.35, 0.5, 0.2]), rng))
-            surfaces += fruit(top, axis, radius, radius * rng.uniform(1.1, 1.8), ripeness,
+            surfaces.append(stem(f.edge, f.top, 0.01, 0.001, np.array([0.35, 0.5, 0.2]), rng))
+            surfaces += fruit(f.top, f.axis, f.radius, f.radius * rng.uniform(1.1, 1.8), f.ripeness,
                               draws["red"], instance, rng)  # fmt: skip
     return surfaces, draws
 

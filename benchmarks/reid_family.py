@@ -158,6 +158,26 @@ def print_table(title: str, table: pd.DataFrame) -> None:
     print(table.to_string(index=False, na_rep="-", float_format=lambda v: f"{v:.1f}"))
 
 
+def report(parts: dict[str, list[pd.DataFrame]], workdir: Path) -> None:
+    """Write ``summary.csv`` and ``levels.csv`` into ``workdir`` and print their tables."""
+    seg, reid, tracks = (pd.concat(parts[k], ignore_index=True) for k in ("seg", "reid", "tracks"))
+    table = summary(seg, reid, tracks)
+    table.to_csv(workdir / "summary.csv", index=False)
+    per_level(reid).to_csv(workdir / "levels.csv", index=False)
+    print_table(
+        "fruit PQ (%), scored sessions; ground-truth fruit and new fruit of the scored pairs",
+        table[["mode", "season", *(f"PQ {s}" for s in SEGMENTERS), "fruit", "new fruit"]],
+    )
+    for instances in INSTANCES:
+        what = "ground-truth fruit" if instances == "ground_truth" else f"{instances} fruit, mean over levels"
+        columns = [f"{instances} {m}" for m in METHODS]
+        print_table(f"mF1 (%), {what}", table[["mode", "season", *columns]].rename(
+            columns=dict(zip(columns, METHODS))))  # fmt: skip
+    print_table("mF1 (%) pooled over the seasons, per IoU level", per_level(reid))
+    columns = [f"{score} {m}" for m in METHODS for score in ("HOTA", "IDF1")]
+    print_table("HOTA / IDF1 (%) of each matcher's tracks", table[["mode", "season", *columns]])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seasons", type=int, default=6, help="held-out test members (default 6)")
@@ -183,22 +203,7 @@ def main() -> None:
             run_mode(sheet, mode, folder / mode, args.cores)
             for key, rows in season_rows(folder / mode, scored, mode=mode, season=str(seed)).items():
                 parts[key].append(rows)
-    seg, reid, tracks = (pd.concat(parts[k], ignore_index=True) for k in ("seg", "reid", "tracks"))
-    table = summary(seg, reid, tracks)
-    table.to_csv(args.workdir / "summary.csv", index=False)
-    per_level(reid).to_csv(args.workdir / "levels.csv", index=False)
-    print_table(
-        "fruit PQ (%), scored sessions; ground-truth fruit and new fruit of the scored pairs",
-        table[["mode", "season", *(f"PQ {s}" for s in SEGMENTERS), "fruit", "new fruit"]],
-    )
-    for instances in INSTANCES:
-        what = "ground-truth fruit" if instances == "ground_truth" else f"{instances} fruit, mean over levels"
-        columns = [f"{instances} {m}" for m in METHODS]
-        print_table(f"mF1 (%), {what}", table[["mode", "season", *columns]].rename(
-            columns=dict(zip(columns, METHODS))))  # fmt: skip
-    print_table("mF1 (%) pooled over the seasons, per IoU level", per_level(reid))
-    columns = [f"{score} {m}" for m in METHODS for score in ("HOTA", "IDF1")]
-    print_table("HOTA / IDF1 (%) of each matcher's tracks", table[["mode", "season", *columns]])
+    report(parts, args.workdir)
 
 
 if __name__ == "__main__":
