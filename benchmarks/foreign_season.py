@@ -34,6 +34,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +42,7 @@ import pandas as pd
 from foreign_row import Surface, fruit, gutter, hanging, leaves, row_draws, scan, scanner_draws, stem
 from foreign_site import SITE_SCANNER
 from plyfile import PlyData, PlyElement
-from reid_family import ROOT, report, run_mode, season_rows
+from reid_family import ROOT, score_seasons
 
 PEDICEL = np.array([0.35, 0.5, 0.2])
 
@@ -219,16 +220,13 @@ def main() -> None:
     args = parser.parse_args()
     if args.seasons < 1 or args.weeks < 3 or args.row_length <= 0:
         parser.error("--seasons must be at least 1, --weeks at least 3 and --row-length positive")
-    parts: dict[str, list[pd.DataFrame]] = {"seg": [], "reid": [], "tracks": []}
-    for season in range(args.first_season, args.first_season + args.seasons):
-        folder = args.workdir / f"season-{season}"
-        sheet = write_season(season, args.weeks, args.row_length, folder / "scans")
-        scored = list(sheet.session[2:])
-        for mode in args.modes:
-            run_mode(sheet, mode, folder / mode, args.cores)
-            for key, rows in season_rows(folder / mode, scored, mode=mode, season=str(season)).items():
-                parts[key].append(rows)
-    report(parts, args.workdir)
+
+    def seasons() -> Iterator[tuple[str, Path, pd.DataFrame]]:
+        for season in range(args.first_season, args.first_season + args.seasons):
+            folder = args.workdir / f"season-{season}"
+            yield str(season), folder, write_season(season, args.weeks, args.row_length, folder / "scans")
+
+    score_seasons(seasons(), args.modes, args.cores, args.workdir)
 
 
 if __name__ == "__main__":

@@ -32,6 +32,7 @@ import math
 import os
 import subprocess
 import sys
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import pandas as pd
@@ -158,6 +159,20 @@ def print_table(title: str, table: pd.DataFrame) -> None:
     print(table.to_string(index=False, na_rep="-", float_format=lambda v: f"{v:.1f}"))
 
 
+def score_seasons(seasons: Iterable[tuple[str, Path, pd.DataFrame]], modes: list[str], cores: int,
+                  workdir: Path) -> None:  # fmt: skip
+    """Run every mode on each (name, folder, sheet) of ``seasons``, score the sessions after the
+    first pair (the ones no mode learnt from) and report them all."""
+    parts: dict[str, list[pd.DataFrame]] = {"seg": [], "reid": [], "tracks": []}
+    for name, folder, sheet in seasons:
+        scored = list(sheet.session[2:])
+        for mode in modes:
+            run_mode(sheet, mode, folder / mode, cores)
+            for key, rows in season_rows(folder / mode, scored, mode=mode, season=name).items():
+                parts[key].append(rows)
+    report(parts, workdir)
+
+
 def report(parts: dict[str, list[pd.DataFrame]], workdir: Path) -> None:
     """Write ``summary.csv`` and ``levels.csv`` into ``workdir`` and print their tables."""
     seg, reid, tracks = (pd.concat(parts[k], ignore_index=True) for k in ("seg", "reid", "tracks"))
@@ -194,16 +209,18 @@ def main() -> None:
     args = parser.parse_args()
     if args.sessions < 3:
         parser.error("--sessions: at least 3 (a labelled pair and one scored pair)")
-    parts: dict[str, list[pd.DataFrame]] = {"seg": [], "reid": [], "tracks": []}
-    for seed in role_seeds(args.role, args.seasons):
-        folder = args.workdir / f"{args.preset}-{seed}"
-        sheet = write_season(seed, args.preset, args.sessions, folder / "season", args.row_length, args.role)
-        scored = list(sheet.session[2:])  # what every mode scores: the sessions after the first pair
-        for mode in args.modes:
-            run_mode(sheet, mode, folder / mode, args.cores)
-            for key, rows in season_rows(folder / mode, scored, mode=mode, season=str(seed)).items():
-                parts[key].append(rows)
-    report(parts, args.workdir)
+
+    def seasons() -> Iterator[tuple[str, Path, pd.DataFrame]]:
+        for seed in role_seeds(args.role, args.seasons):
+            folder = args.workdir / f"{args.preset}-{seed}"
+            season = folder / "season"
+            yield (
+                str(seed),
+                folder,
+                write_season(seed, args.preset, args.sessions, season, args.row_length, args.role),
+            )
+
+    score_seasons(seasons(), args.modes, args.cores, args.workdir)
 
 
 if __name__ == "__main__":
