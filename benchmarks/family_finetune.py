@@ -1,7 +1,7 @@
 """The segmenter fine-tuned on a season's first labelled pair, in memory: is it better than shipped?
 
 usage: python benchmarks/family_finetune.py [--model models/segmenter.pt] [--seasons 6] [--sessions 5]
-                                            [--role test|tune] [--both-weeks] [--scratch]
+                                            [--role test|tune] [--both-weeks] [--scratch] [--foreign]
 
 Each of the first K members of ``--role`` (docs/synth.md) is generated at the pretraining's size
 and put in the row frame by its true pose, as ``family_segment.py`` does. The shipped model is
@@ -11,6 +11,8 @@ shipped weights scored first), and fruit PQ of weeks 3 onwards is printed per se
 shipped and the fine-tuned weights. ``--both-weeks`` fine-tunes on week1 and week2 and keeps the
 last weights (no selection); ``--scratch`` also trains the preset from nothing on the pair, as
 ``models: train`` does, and says which of the two val keeps (``models.finetune.segment_scratch``).
+``--foreign``: the first K seasons of ``foreign_season.py`` (an independent generator, 1 m rows)
+instead of members of the family.
 The workflow's figures come from ``reid_family.py``; this one takes minutes.
 """
 
@@ -21,6 +23,7 @@ import dataclasses
 
 import numpy as np
 from checkpoint import ROOT, config_and_checkpoint
+from foreign_season import season_weeks
 
 from fruitpipe.io.points import PointTable
 from fruitpipe.metrics.panoptic import PanopticEvaluator
@@ -82,6 +85,7 @@ def main() -> None:
     parser.add_argument("--role", choices=("test", "tune"), default="test")
     parser.add_argument("--both-weeks", action="store_true", help="train on week1+2, keep the last")
     parser.add_argument("--scratch", action="store_true", help="also train from nothing on the pair")
+    parser.add_argument("--foreign", action="store_true", help="seasons of foreign_season.py instead")
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
     if args.seasons < 1 or args.sessions < 3:
@@ -96,8 +100,12 @@ def main() -> None:
         "season  shipped  fine-tuned (epoch kept)"
         + ("  scratch  (val fine-tuned / scratch: kept)" if args.scratch else "")
     )
-    for seed in role_seeds(args.role, args.seasons):
-        tables = season_tables(seed, args.role, config, args.sessions)
+    for seed in range(args.seasons) if args.foreign else role_seeds(args.role, args.seasons):
+        if args.foreign:
+            weeks = season_weeks(seed, args.sessions, 1.0)
+            tables = [PointTable(w.xyz, w.rgb, instance=w.instance) for w in weeks]
+        else:
+            tables = season_tables(seed, args.role, config, args.sessions)
         scored = tables[2:]
         train, val = (tables[:2], []) if args.both_weeks else (tables[:1], tables[1:2])
         row = [fruit_pq(shipped, shipped_cfg, bandwidth, scored, min_points)]

@@ -34,6 +34,7 @@ from fruitpipe.metrics.panoptic import PanopticEvaluator
 from fruitpipe.segment.infer import segment_row
 
 PARTS = ("gutter", "stem", "leaf", "calyx", "fruit")
+SITE_SCANNER = ("step", "distance", "height", "noise")  # shared by a site's scans; tripod places are not
 SAMPLING = 0.0008  # (m) spacing of the surface samples: finer than any scanner pixel below
 
 

@@ -39,8 +39,18 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from foreign_row import Surface, fruit, gutter, hanging, leaves, row_draws, scan, scanner_draws, stem
-from foreign_site import SITE_SCANNER
+from foreign_row import (
+    SITE_SCANNER,
+    Surface,
+    fruit,
+    gutter,
+    hanging,
+    leaves,
+    row_draws,
+    scan,
+    scanner_draws,
+    stem,
+)
 from plyfile import PlyData, PlyElement
 from reid_family import ROOT, score_seasons
 
@@ -183,21 +193,26 @@ def write_ply(path: Path, row: Surface) -> None:
     partial.replace(path)
 
 
-def write_season(season: int, weeks: int, length: float, folder: Path) -> pd.DataFrame:
-    """Scan ``weeks`` weeks of ``season`` into ``folder``; its sheet (labels embedded)."""
-    folder.mkdir(parents=True, exist_ok=True)
+def season_weeks(season: int, weeks: int, length: float) -> Iterator[Surface]:
+    """The scans of ``weeks`` weeks of ``season``, in order (labels in ``instance``)."""
     rng = np.random.default_rng([season, 0])
     draws = {**row_draws(rng), "weeks": weeks}  # the plants and scanner of foreign_site.py's site
     scanner = {k: v for k, v in scanner_draws(rng, length).items() if k in SITE_SCANNER}
     draws["gutter_depth"] = rng.uniform(0.12, 0.2)
     draws |= dynamics_draws(rng, weeks)
     crowns, fruits = plants(season, length, draws, rng)
-    rows, start = [], datetime.date(2026, 3, 2)
     for week in range(weeks):
         week_rng = np.random.default_rng([season, 5, week])
         advance(fruits, week, draws, week_rng)
-        row = scan(week_surfaces(season, crowns, fruits, draws, length, week, week_rng), length, week_rng,
-                   **scanner)  # fmt: skip
+        surfaces = week_surfaces(season, crowns, fruits, draws, length, week, week_rng)
+        yield scan(surfaces, length, week_rng, **scanner)
+
+
+def write_season(season: int, weeks: int, length: float, folder: Path) -> pd.DataFrame:
+    """Scan ``weeks`` weeks of ``season`` into ``folder``; its sheet (labels embedded)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    rows, start = [], datetime.date(2026, 3, 2)
+    for week, row in enumerate(season_weeks(season, weeks, length)):
         path = folder / f"week{week + 1}.ply"
         write_ply(path, row)
         present = len(np.unique(row.instance[row.instance > 0]))

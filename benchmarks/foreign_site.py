@@ -27,14 +27,12 @@ import dataclasses
 import numpy as np
 from checkpoint import ROOT, config_and_checkpoint
 from family_finetune import fruit_pq, trained, training_settings
-from foreign_row import plant_row, row_draws, scan, scanner_draws
+from foreign_row import SITE_SCANNER, plant_row, row_draws, scan, scanner_draws
 
 from fruitpipe.io.points import PointTable
 from fruitpipe.segment.adapt import better_on_val, kept_val_pq
 from fruitpipe.segment.train import train_segmenter
 from fruitpipe.torch_setup import configure_torch
-
-SITE_SCANNER = ("step", "distance", "height", "noise")  # shared by a site's scans; tripod places are not
 
 
 def site_rows(site: int, rows: int, length: float) -> list[PointTable]:

@@ -201,7 +201,7 @@ models:
   finetune:               # training length of a stage that fine-tunes (from scratch: the presets')
     segment_epochs: 4     # the segmenter's epochs (the segment preset's other knobs apply)
     segment_lr: 0.0005    # the segmenter's lr0 (from scratch: the preset's train.lr, 0.005)
-    segment_scratch: true # also train the segmenter from nothing beside it; val keeps the better
+    segment_scratch: false # true: also train the segmenter from nothing beside it; val keeps the better
     matcher_steps: 60     # the matcher's steps (the matcher section's other knobs apply)
 
 # `snakemake --cores 2 pretrain` (docs/models.md): the shipped models under models/, trained

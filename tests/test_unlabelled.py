@@ -108,15 +108,17 @@ def test_a_partly_labelled_sheet_fine_tunes_on_its_pair_and_scores_its_labelled_
     for rule, shipped in fine_tuned.items():
         commands[rule] = next(line for line in proc.stdout.splitlines() if f"fruitpipe {rule} " in line)
         assert f"--init {SHIPPED / shipped}" in commands[rule], commands[rule]
-    # Beside fine-tuning, the segmenter trains from nothing at the preset's length (cpu: 16, 0.005).
-    assert "--scratch-epochs 16 --scratch-lr 0.005 " in commands["segment train"], commands["segment train"]
-    # Fine-tuning trains for models.finetune's length and lr, not the from-scratch ones.
-    budget = {"segment_epochs": 3, "matcher_steps": 7, "segment_lr": 0.0002, "segment_scratch": False}
+    # By default the segmenter only fine-tunes: nothing is trained from scratch beside it.
+    assert "--scratch-epochs" not in commands["segment train"], commands["segment train"]
+    # Fine-tuning trains for models.finetune's length and lr, not the from-scratch ones; with
+    # segment_scratch the preset also trains from nothing at its own length (cpu: 16, 0.005).
+    budget = {"segment_epochs": 3, "matcher_steps": 7, "segment_lr": 0.0002, "segment_scratch": True}
     write_config(
         tmp_path, tmp_path / "sheet.tsv", **{**AUTO, "models": {**AUTO["models"], "finetune": budget}}
     )
     proc = run_snakemake(tmp_path, "--dry-run", "--printshellcmds")
-    assert "--scratch-epochs" not in proc.stdout
+    command = next(line for line in proc.stdout.splitlines() if "fruitpipe segment train " in line)
+    assert "--scratch-epochs 16 --scratch-lr 0.005 " in command, command
     for rule in ("segment train", "reid train"):
         settings = planned_settings(proc.stdout, rule)
         if rule == "segment train":

@@ -645,11 +645,12 @@ properties:
             description: >
               Beside fine-tuning, also train the segmenter preset from nothing on the same
               sessions (its own epochs and lr0) and keep whichever scores the higher val fruit PQ.
-              A row like the pretraining rows keeps the fine-tuned weights; on rows of another
-              kind one labelled week trained a better network from nothing than the shipped
-              weights could be moved to (docs/models.md). Costs the from-scratch training time.
+              Off by default: the val week of a season is the train week's plants a week on, so
+              a network trained from nothing on one week scores high there and still fails the
+              later weeks, once fruit ripen (docs/models.md). For labelled sessions of
+              independent rows. Costs the from-scratch training time.
             type: boolean
-            default: true
+            default: false
           matcher_steps:
             description: Steps of the matcher's fine-tuning (the from-scratch length is matcher.train.steps).
             type: integer

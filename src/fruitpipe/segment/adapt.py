@@ -1,11 +1,13 @@
 """Adapting the segmenter to a row's labelled sessions: fine-tuned or trained anew, val decides.
 
-Which start serves a row depends on how much it looks like the pretraining rows, and only the
-row's own val sessions can tell. On held-out members of the season family, training from
-nothing on one labelled week scored 8–20 fruit PQ below the shipped weights; on sites of an
-independent generator (``benchmarks/foreign_site.py``) it scored far above them, and above the
-shipped weights fine-tuned too (docs/models.md). So fine-tuning also trains the preset from
-nothing on the same sessions and keeps whichever does better on val.
+Which start serves a row depends on how much it looks like the pretraining rows. On held-out
+members of the season family, training from nothing on one labelled week scored 8–20 fruit PQ
+below the shipped weights; on independent rows of a site of another generator
+(``benchmarks/foreign_site.py``) far above them, fine-tuned or not. So with
+``models.finetune.segment_scratch`` fine-tuning also trains the preset from nothing on the same
+sessions and keeps whichever does better on val. It is off by default because the val week of a
+season is the train week's plants a week on: there the new network scores high and still fails
+the later weeks (``benchmarks/foreign_season.py``, docs/models.md).
 """
 
 from __future__ import annotations
