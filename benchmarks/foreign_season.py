@@ -69,8 +69,8 @@ def dynamics_draws(rng: np.random.Generator, weeks: int) -> dict:
         "pick_start": int(rng.integers(max(weeks - 3, 1), weeks)),  # first week fruit are picked
         "pick_ripeness": rng.uniform(0.75, 0.95),
         "pick_share": rng.uniform(0.4, 0.95),
-        "sway": rng.uniform(0.002, 0.01),  # (m) weekly random-walk step of a fruit's top
-        "rearrange": rng.uniform(0.0, 0.15),  # per fruit and week: chance of a truss jump
+        "sway": rng.uniform(0.002, 0.01),  # (m) per-axis weekly random-walk step of a truss top
+        "rearrange": rng.uniform(0.0, 0.15),  # per truss and week: chance of a jump of centimetres
         "leaf_turn_deg": rng.uniform(1.0, 6.0),  # weekly turn of a plant's leaves about its crown
     }
 
