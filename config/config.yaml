@@ -91,6 +91,7 @@ reid_eval:
   instances: [ground_truth, minkpanoptic, classical]  # current-side fruit: ground_truth and/or segmenters (minkpanoptic, classical)
   levels: [0.05, 0.10, 0.15, 0.20, 0.25, 0.30]  # IoU thresholds tying predictions to ground truth
   iou_mode: points              # points (exact, per-point labels) | sphere (the reference code's balls)
+  min_points: 20                # labelled fruit seen by fewer points are not ground-truth fruit of re-id (0 keeps all)
 
 # Fruit instance segmentation (docs/segmentation.md): a sparse U-Net with semantic and
 # offset heads, mean shift on the shifted points, whole rows in stitched tiles.

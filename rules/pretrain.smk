@@ -63,6 +63,9 @@ use rule gt_fruits as pretrain_gt_fruits with:
         fruits="results/pretrain/fruits/{member}/{week}.parquet",
     log:
         "results/logs/pretrain_gt_fruits/{member}/{week}.log",
+    params:
+        # Every labelled fruit, specks too: the shipped models learned so (docs/models.md).
+        min_points=0,
 
 
 use rule segment_train as pretrain_segmenter with:

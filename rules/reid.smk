@@ -9,7 +9,8 @@
 # results/instances/{segmenter}/{session}.parquet.
 
 rule gt_fruits:
-    """Ground-truth fruit table (centre, radius, colour) of a labelled session."""
+    """Ground-truth fruit table (centre, radius, colour) of a labelled session: its labelled fruit
+    seen by at least reid_eval.min_points points."""
     input:
         points="results/points/{session}.parquet",
         code=code_of("commands/segment/fruits.py"),
@@ -17,12 +18,15 @@ rule gt_fruits:
         fruits="results/fruits/ground_truth/{session}.parquet",
     log:
         "results/logs/gt_fruits/{session}.log",
+    params:
+        min_points=REID_EVAL["min_points"],
     threads: 1
     resources:
         mem_mb=lambda wildcards, input: max(1000, int(4 * input.size_mb)),
         runtime=5,
     shell:
-        "fruitpipe segment fruits {input.points:q} --out {output.fruits:q} 2> {log:q}"
+        "fruitpipe segment fruits {input.points:q} --min-points {params.min_points}"
+        " --out {output.fruits:q} 2> {log:q}"
 
 
 rule tune_nn:

@@ -37,6 +37,9 @@ TEST_SIZES = {
     "baselines": {"nn": {"trials": 8}},
     "segment": {"preset": "tiny"},
     "models": {"segmenter": "train", "classical": "train", "matcher": "train", "nn": "train"},
+    # The tiny season's fruit are seen by a few points each: every labelled fruit is ground truth
+    # (a test's own reid_eval section is merged over this, not instead of it).
+    "reid_eval": {"min_points": 0},
 }
 
 
@@ -157,6 +160,7 @@ def write_config(workdir: Path, sheet: Path, **sections: object) -> Path:
         "synth": {"preset": "tiny", "out_dir": "results/tiny", "overrides": {}},
         **TEST_SIZES,
         **sections,
+        "reid_eval": {**TEST_SIZES["reid_eval"], **sections.get("reid_eval", {})},
     }
     workdir.mkdir(parents=True, exist_ok=True)
     path = workdir / "config.yaml"

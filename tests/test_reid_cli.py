@@ -312,12 +312,32 @@ def one_error_line(capsys, argv, *expected):
     return err
 
 
+def test_ground_truth_leaves_out_fruit_seen_by_few_points(tmp_path):
+    """--min-points drops the labelled fruit seen by fewer points (60, 19 and 20 here), no other."""
+    rng = np.random.default_rng(0)
+    sizes = {1: 60, 2: 19, 3: 20}
+    balls = [ball(rng, [0.1 * f, 0, 0], n) for f, n in sizes.items()]
+    xyz = np.vstack([rng.uniform(-0.5, 0.5, (30, 3)), *balls])
+    inst = np.concatenate([np.zeros(30, np.uint32)] + [np.full(n, f, np.uint32) for f, n in sizes.items()])
+    points = tmp_path / "w.parquet"
+    write_points(points, PointTable(xyz, np.full((len(xyz), 3), 200, np.uint8), instance=inst))
+    run_ok("segment", "fruits", points, "--out", tmp_path / "all.parquet")
+    run_ok("segment", "fruits", points, "--min-points", "20", "--out", tmp_path / "seen.parquet")
+    assert read_fruits(tmp_path / "all.parquet")["n_points"].tolist() == [60, 19, 20]
+    seen = read_fruits(tmp_path / "seen.parquet")
+    assert seen["fruit_id"].tolist() == [1, 3] and seen["n_points"].tolist() == [60, 20]
+
+
 def test_bad_inputs(scenes, capsys, tmp_path):
     d = scenes
     unlabelled = tmp_path / "u.parquet"
     write_points(unlabelled, PointTable(np.zeros((3, 3)), np.zeros((3, 3), np.uint8)))
     one_error_line(
         capsys, ["segment", "fruits", unlabelled, "--out", d / "x.parquet"], unlabelled, "no instance column"
+    )
+    assert not (d / "x.parquet").exists()
+    one_error_line(
+        capsys, ["segment", "fruits", d / "w1.parquet", "--min-points", "-1", "--out", d / "x.parquet"], "-1"
     )
     assert not (d / "x.parquet").exists()
     run_ok("segment", "fruits", d / "w1.parquet", "--out", d / "f1.parquet")

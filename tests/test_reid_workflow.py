@@ -113,3 +113,17 @@ def test_read_out_methods_are_planned_from_the_trained_matcher(tmp_path, read_ou
     others = {"match_attention", "match_priors", "match_network"} - {f"match_{read_out}"}
     assert jobs["train_matcher"] == 1 and jobs[f"match_{read_out}"] == 1 and not others & set(jobs)
     assert planned_jobs(tmp_path, "results/growth/fruits.csv")[f"match_{read_out}"] == 2
+
+
+def test_ground_truth_fruit_seen_by_fewer_points_are_left_out(tmp_path):
+    """reid_eval.min_points reaches gt_fruits, and a change of it re-runs that job (each fruit
+    here has 40 points)."""
+    make_season(tmp_path)
+    target = "results/fruits/ground_truth/week1.parquet"
+    write_config(tmp_path, tmp_path / "sessions.tsv", reid_eval={"min_points": 40})
+    run_snakemake(tmp_path, target)
+    assert len(pd.read_parquet(tmp_path / target)) == 7
+    write_config(tmp_path, tmp_path / "sessions.tsv", reid_eval={"min_points": 41})
+    assert planned_jobs(tmp_path, target) == {"gt_fruits": 1}
+    run_snakemake(tmp_path, target)
+    assert len(pd.read_parquet(tmp_path / target)) == 0

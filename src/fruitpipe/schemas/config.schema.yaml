@@ -453,6 +453,14 @@ properties:
         description: "`points`: exact, from per-point labels; `sphere`: the reference code's balls."
         enum: [points, sphere]
         default: points
+      min_points:
+        description: >
+          Labelled fruit seen by fewer points are left out of the ground-truth fruit tables
+          (training, tuning and scores of re-identification), as segment.evaluate.min_points
+          leaves them out of PQ; 0 keeps every labelled fruit.
+        type: integer
+        minimum: 0
+        default: 20
 
   segment:
     description: Fruit instance segmentation - the sparse U-Net (minkpanoptic) and the classical baseline.
