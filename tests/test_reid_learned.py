@@ -146,6 +146,19 @@ def test_matcher_handles_empty_sides():
     assert model(q_desc[:0], q_xyz[:0], c_desc, c_xyz).shape == (0, 8)
 
 
+def test_a_training_step_on_one_fruit_without_candidates_normalises_by_the_running_statistics():
+    """One query and no candidate in reach is a single row (its no-match token): batch statistics
+    do not exist, so training scores it as evaluation does and the step's gradient is finite."""
+    model = _matcher(spatial_prior=True)
+    q_desc, q_xyz, c_desc, c_xyz = _scene()
+    far = c_xyz[6:] + torch.tensor([0.0, 1.0, 0.0])
+    evaluated = model(q_desc[:1], q_xyz[:1], c_desc[6:], far)
+    trained = model.train()(q_desc[:1], q_xyz[:1], c_desc[6:], far)
+    assert torch.equal(trained, evaluated) and trained.shape == (1, 2) and torch.isneginf(trained[0, 1])
+    trained[0, 0].backward()
+    assert all(torch.isfinite(p.grad).all() for p in model.parameters() if p.grad is not None)
+
+
 def test_spatial_prior_starts_from_the_gaussian_of_the_training_motion():
     from fruitpipe.matcher.data import Pair, SessionFruits
     from fruitpipe.matcher.train import motion_variance

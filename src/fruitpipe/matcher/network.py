@@ -233,11 +233,22 @@ class AttentionMatcher(nn.Module):
         if cfg.fruit_summary:
             pairs = torch.cat([pairs, pair_features(query_summary, cand_summary[order])], dim=-1)
         tokens = torch.cat([pairs.new_zeros(a, 1, pairs.shape[-1]), pairs], dim=1)  # (A, k+1, row)
-        packed = F.leaky_relu(self.embed_norm(self.embed(tokens[valid])))
+        packed = F.leaky_relu(_normalise(self.embed_norm, self.embed(tokens[valid])))
         hidden = packed.new_zeros(a, k + 1, cfg.model_dim)
         hidden[valid] = packed
         hidden = self.attention(hidden, src_key_padding_mask=~valid)
-        return self.head(F.leaky_relu(self.head_norm(hidden[valid]))).squeeze(-1)
+        return self.head(F.leaky_relu(_normalise(self.head_norm, hidden[valid]))).squeeze(-1)
+
+
+def _normalise(norm: nn.BatchNorm1d, rows: torch.Tensor) -> torch.Tensor:
+    """``norm(rows)``, but by the running statistics when training on a single row: a window
+    of one fruit with no candidate in reach (a row whose labelled pair holds a handful of fruit
+    seen well) has no batch to take statistics from."""
+    if norm.training and len(rows) < 2:
+        return F.batch_norm(
+            rows, norm.running_mean, norm.running_var, norm.weight, norm.bias, training=False, eps=norm.eps
+        )
+    return norm(rows)
 
 
 def _inverse_softplus(x: torch.Tensor) -> torch.Tensor:
