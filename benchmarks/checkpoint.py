@@ -17,6 +17,20 @@ from fruitpipe.settings import resolve
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def add_thickness_argument(parser: argparse.ArgumentParser) -> None:
+    """``--min-thickness``: the leaf-blade filter of ``fruitpipe segment infer``, to compare with 0."""
+    parser.add_argument(
+        "--min-thickness",
+        type=float,
+        help="segments flatter than this are leaf blades (default: the config's)",
+    )
+
+
+def min_thickness(args: argparse.Namespace, config: dict[str, Any]) -> float:
+    """``--min-thickness``, else config ``segment.min_thickness``."""
+    return config["segment"]["min_thickness"] if args.min_thickness is None else args.min_thickness
+
+
 def config_and_checkpoint(
     parser: argparse.ArgumentParser, model: str
 ) -> tuple[dict[str, Any], Any, Any, float]:

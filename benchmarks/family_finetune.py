@@ -51,12 +51,18 @@ def season_tables(seed: int, role: str, config: dict, sessions: int) -> list[Poi
 
 
 def fruit_pq(
-    net: PanopticNet, cfg: SegmentConfig, bandwidth: float, tables: list[PointTable], min_points: int
+    net: PanopticNet,
+    cfg: SegmentConfig,
+    bandwidth: float,
+    tables: list[PointTable],
+    min_points: int,
+    min_thickness: float,
 ) -> float:
-    """Fruit PQ (%) of ``tables`` pooled."""
+    """Fruit PQ (%) of ``tables`` pooled, leaf blades left out as ``fruitpipe segment infer`` does."""
     evaluator = PanopticEvaluator(min_points=min_points)
     for table in tables:
-        evaluator.add(table.instance, segment_row(net, table.xyz, table.rgb, cfg.infer, bandwidth).instance)
+        pred = segment_row(net, table.xyz, table.rgb, cfg.infer, bandwidth, min_thickness)
+        evaluator.add(table.instance, pred.instance)
     return 100 * evaluator.scores()["fruit"].pq
 
 
@@ -92,7 +98,7 @@ def main() -> None:
         parser.error("--seasons must be at least 1 and --sessions at least 3")
     config, shipped, shipped_cfg, bandwidth = config_and_checkpoint(parser, args.model)
     configure_torch(args.threads)
-    min_points = config["segment"]["evaluate"]["min_points"]
+    min_points, thickness = config["segment"]["evaluate"]["min_points"], config["segment"]["min_thickness"]
     scratch_cfg, tune_cfg = training_settings(config)
     start = {k: v.clone() for k, v in shipped.state_dict().items()}
     rows = []
@@ -108,14 +114,16 @@ def main() -> None:
             tables = season_tables(seed, args.role, config, args.sessions)
         scored = tables[2:]
         train, val = (tables[:2], []) if args.both_weeks else (tables[:1], tables[1:2])
-        row = [fruit_pq(shipped, shipped_cfg, bandwidth, scored, min_points)]
+        row = [fruit_pq(shipped, shipped_cfg, bandwidth, scored, min_points, thickness)]
         result = train_segmenter(train, val, tune_cfg, min_points, init=start, init_bandwidth=bandwidth)
-        row.append(fruit_pq(trained(result, tune_cfg), tune_cfg, bandwidth, scored, min_points))
+        row.append(fruit_pq(trained(result, tune_cfg), tune_cfg, bandwidth, scored, min_points, thickness))
         line = f"{seed}  {row[0]:7.1f}  {row[1]:10.1f} ({result.epoch})"
         if args.scratch:
             fresh = train_segmenter(tables[:1], tables[1:2], scratch_cfg, min_points)
             row.append(
-                fruit_pq(trained(fresh, scratch_cfg), scratch_cfg, fresh.bandwidth, scored, min_points)
+                fruit_pq(
+                    trained(fresh, scratch_cfg), scratch_cfg, fresh.bandwidth, scored, min_points, thickness
+                )
             )
             kept = "scratch" if better_on_val(result, fresh) is fresh else "fine-tuned"
             line += f"  {row[2]:7.1f}  (val {kept_val_pq(result):.1f} / {kept_val_pq(fresh):.1f}: {kept})"

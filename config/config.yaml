@@ -97,6 +97,7 @@ reid_eval:
 # offset heads, mean shift on the shifted points, whole rows in stitched tiles.
 segment:
   preset: cpu               # cpu (2 CPU cores, a few minutes) | paper (the paper's settings, GPU) | tiny (tests)
+  min_thickness: 0.15       # segments flatter than this (smallest / largest spread) are leaf blades, not fruit (0 keeps all)
   presets:
     cpu:
       model:

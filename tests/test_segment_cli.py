@@ -189,6 +189,11 @@ def test_bad_inputs_give_one_line_and_no_output(rows, capsys):
             "not a segmenter checkpoint",
         ),
         (
+            ["segment", "infer", "--model", str(p["test"]), "--points", str(p["test"]), "--name", "x"]
+            + ["--min-thickness", "1.5", "--out-instances", str(out), "--out-fruits", str(out)],
+            "--min-thickness must be in [0, 1), got 1.5",
+        ),
+        (
             [
                 "segment",
                 "train",

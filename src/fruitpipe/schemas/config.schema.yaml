@@ -472,6 +472,15 @@ properties:
         description: The name of the preset (in `presets`) the workflow trains and infers with.
         type: string
         default: cpu
+      min_thickness:
+        description: >-
+          Segments of the learned segmenter whose smallest principal spread is under this share
+          of their largest are leaf blades and become background (a sphere cap seen to 30° from
+          its pole has 0.15, a hemisphere 0.5; segment/shape.py). 0 keeps every segment.
+        type: number
+        minimum: 0
+        exclusiveMaximum: 1
+        default: 0.15
       presets:
         description: >
           Named presets, name -> preset; a preset may give only what differs from the defaults

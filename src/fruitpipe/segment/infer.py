@@ -27,6 +27,7 @@ from fruitpipe.segment.data import bbox_middle
 from fruitpipe.segment.meanshift import mean_shift
 from fruitpipe.segment.model import PanopticNet
 from fruitpipe.segment.settings import InferConfig
+from fruitpipe.segment.shape import drop_sheets
 
 CENTRE_NEIGHBOURS = 8  # fruit points whose predicted centres a point's is compared with
 MIN_BANDWIDTH = 1e-4  # (m) keeps mean shift defined on a row whose fruit points all agree
@@ -52,6 +53,7 @@ class RowPrediction:
     bandwidth_m: float  # the row's mean-shift bandwidth (m)
     network_seconds: float = 0.0
     clustering_seconds: float = 0.0
+    sheets_dropped: int = 0  # segments made background as leaf blades (segment/shape.py)
 
 
 def row_tiles(xyz: np.ndarray, cfg: InferConfig) -> tuple[np.ndarray, list[Tile]]:
@@ -196,14 +198,21 @@ def cluster_and_stitch(
 
 
 def segment_row(
-    net: PanopticNet, xyz: np.ndarray, rgb: np.ndarray, cfg: InferConfig, bandwidth: float
+    net: PanopticNet,
+    xyz: np.ndarray,
+    rgb: np.ndarray,
+    cfg: InferConfig,
+    bandwidth: float,
+    min_thickness: float = 0.0,
 ) -> RowPrediction:
-    """Instances of a whole row, with the time split between network and clustering."""
+    """Instances of a whole row, with the time split between network and clustering; segments
+    thinner than ``min_thickness`` are leaf blades and become background (:mod:`.shape`)."""
     u, tiles = row_tiles(xyz, cfg)
     start = time.perf_counter()
     outputs = predict_tiles(net, xyz, rgb, tiles, cfg.turns, cfg.shifts)
     mid = time.perf_counter()
     scale = unit_metres(outputs, cfg)  # measured once, for the clustering and the report
     instance, confidence = cluster_and_stitch(u, outputs, bandwidth, cfg, scale)
+    instance, sheets = drop_sheets(xyz, instance, min_thickness)
     metres = row_bandwidth(outputs, bandwidth, cfg, scale)
-    return RowPrediction(instance, confidence, metres, mid - start, time.perf_counter() - mid)
+    return RowPrediction(instance, confidence, metres, mid - start, time.perf_counter() - mid, sheets)

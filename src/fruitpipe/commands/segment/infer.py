@@ -2,7 +2,8 @@
 
 Tiles, stitching and the voxel grids per view come from the selected preset's ``infer`` block in
 ``--settings`` (they may change without retraining); the mean-shift bandwidth and the turns are
-the checkpoint's.
+the checkpoint's. ``--min-thickness`` makes segments flatter than that share of their length
+background: they are leaf blades (config ``segment.min_thickness``, :mod:`fruitpipe.segment.shape`).
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import argparse
 
 from fruitpipe.segment.predictions import add_prediction_outputs
+from fruitpipe.segment.shape import DEFAULT_MIN_THICKNESS
 from fruitpipe.settings import add_settings_argument
 
 NAME = "infer"
@@ -21,10 +23,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--points", required=True)
     add_settings_argument(parser, "segment.preset, segment.presets (the preset's model and infer blocks)")
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument(
+        "--min-thickness",
+        type=float,
+        default=DEFAULT_MIN_THICKNESS,
+        help=f"segments thinner than this share of their length are leaf blades, not fruit "
+        f"(default {DEFAULT_MIN_THICKNESS}; 0 keeps every segment)",
+    )
     add_prediction_outputs(parser)
 
 
 def run(args: argparse.Namespace) -> int:
+    from fruitpipe.errors import FruitpipeError
     from fruitpipe.io.points import read_points
     from fruitpipe.log import log, timed
     from fruitpipe.segment.infer import segment_row
@@ -34,6 +44,8 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.settings import read_settings
     from fruitpipe.torch_setup import configure_torch
 
+    if not 0 <= args.min_thickness < 1:
+        raise FruitpipeError(f"--min-thickness must be in [0, 1), got {args.min_thickness}")
     configure_torch(args.threads)
     net, cfg, bandwidth = load_checkpoint(args.model)
     name, preset = select_preset(read_settings(args.settings, "segment infer")["segment"])
@@ -41,10 +53,17 @@ def run(args: argparse.Namespace) -> int:
     infer = settings_infer(cfg.infer, preset)
     points = read_points(args.points)
     with timed(f"segmenting {len(points)} points"):
-        pred = segment_row(net, points.xyz, points.rgb, infer, bandwidth)
+        pred = segment_row(net, points.xyz, points.rgb, infer, bandwidth, args.min_thickness)
     log.info(
-        "network %.2f s, clustering %.2f s, bandwidth %.4g m", pred.network_seconds,
-        pred.clustering_seconds, pred.bandwidth_m,
+        "network %.2f s, clustering %.2f s, bandwidth %.4g m; %d segments thinner than %g left out"
+        " as leaf blades", pred.network_seconds, pred.clustering_seconds, pred.bandwidth_m,
+        pred.sheets_dropped, args.min_thickness,
     )  # fmt: skip
-    write_predictions(args, points, pred.instance, pred.confidence, {"bandwidth": f"{pred.bandwidth_m:.6g}"})
+    write_predictions(
+        args,
+        points,
+        pred.instance,
+        pred.confidence,
+        {"bandwidth": f"{pred.bandwidth_m:.6g}", "min_thickness": str(args.min_thickness)},
+    )
     return 0
