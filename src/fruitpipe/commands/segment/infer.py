@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 
 from fruitpipe.segment.predictions import add_prediction_outputs
-from fruitpipe.segment.shape import DEFAULT_MIN_THICKNESS
 from fruitpipe.settings import add_settings_argument
 
 NAME = "infer"
@@ -26,9 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--min-thickness",
         type=float,
-        default=DEFAULT_MIN_THICKNESS,
-        help=f"segments thinner than this share of their length are leaf blades, not fruit "
-        f"(default {DEFAULT_MIN_THICKNESS}; 0 keeps every segment)",
+        help="segments thinner than this share of their length are leaf blades, not fruit "
+        "(default: a 30° sphere cap's, segment.shape.DEFAULT_MIN_THICKNESS; 0 keeps every segment)",
     )
     add_prediction_outputs(parser)
 
@@ -40,12 +38,14 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.segment.infer import segment_row
     from fruitpipe.segment.predictions import write_predictions
     from fruitpipe.segment.settings import select_preset, settings_infer
+    from fruitpipe.segment.shape import DEFAULT_MIN_THICKNESS
     from fruitpipe.segment.train import check_fits, load_checkpoint
     from fruitpipe.settings import read_settings
     from fruitpipe.torch_setup import configure_torch
 
-    if not 0 <= args.min_thickness < 1:
-        raise FruitpipeError(f"--min-thickness must be in [0, 1), got {args.min_thickness}")
+    thickness = DEFAULT_MIN_THICKNESS if args.min_thickness is None else args.min_thickness
+    if not 0 <= thickness < 1:
+        raise FruitpipeError(f"--min-thickness must be in [0, 1), got {thickness}")
     configure_torch(args.threads)
     net, cfg, bandwidth = load_checkpoint(args.model)
     name, preset = select_preset(read_settings(args.settings, "segment infer")["segment"])
@@ -53,17 +53,17 @@ def run(args: argparse.Namespace) -> int:
     infer = settings_infer(cfg.infer, preset)
     points = read_points(args.points)
     with timed(f"segmenting {len(points)} points"):
-        pred = segment_row(net, points.xyz, points.rgb, infer, bandwidth, args.min_thickness)
+        pred = segment_row(net, points.xyz, points.rgb, infer, bandwidth, thickness)
     log.info(
         "network %.2f s, clustering %.2f s, bandwidth %.4g m; %d segments thinner than %g left out"
         " as leaf blades", pred.network_seconds, pred.clustering_seconds, pred.bandwidth_m,
-        pred.sheets_dropped, args.min_thickness,
+        pred.sheets_dropped, thickness,
     )  # fmt: skip
     write_predictions(
         args,
         points,
         pred.instance,
         pred.confidence,
-        {"bandwidth": f"{pred.bandwidth_m:.6g}", "min_thickness": str(args.min_thickness)},
+        {"bandwidth": f"{pred.bandwidth_m:.6g}", "min_thickness": str(thickness)},
     )
     return 0
