@@ -6,15 +6,16 @@ on rows of another generator such blades made most segments (docs/segmentation.m
 a solid, so whatever of it the scanner sees has depth; a leaflet is a sheet. The thickness of a
 segment is ``sqrt(λ3 / λ1)``, its points' smallest principal spread over their largest. The cap
 of a sphere seen to half-angle θ from its pole has thickness 0.5 at θ = 90° (a hemisphere),
-0.23 at 45° and 0.15 at 30°; a scanner sees more of any fruit it segments than a 30° cap, and a
-leaflet's thickness is its range noise and curl over its length (a few hundredths).
+0.23 at 45° and 0.15 at 30°; a scanner nearly always sees more of a fruit than a 30° cap (on
+the tune members 2 of 353 fruit segments are thinner: slivers behind leaves), and a leaflet's
+thickness is its range noise and curl over its length (a few hundredths).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-#: Thinner than a 30° cap of a sphere: no fruit a scanner segments, every flat leaflet.
+#: Just under a 30° sphere cap: thinner than almost any fruit segment, thicker than a flat leaflet.
 DEFAULT_MIN_THICKNESS = 0.15
 
 
