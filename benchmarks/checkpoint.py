@@ -17,18 +17,27 @@ from fruitpipe.settings import resolve
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def add_thickness_argument(parser: argparse.ArgumentParser) -> None:
-    """``--min-thickness``: the leaf-blade filter of ``fruitpipe segment infer``, to compare with 0."""
+def add_shape_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--min-thickness`` and ``--max-piece-residual``: the leaf-blade filter and the join of
+    pieces of ``fruitpipe segment infer``, to compare with 0."""
     parser.add_argument(
         "--min-thickness",
         type=float,
         help="segments flatter than this are leaf blades (default: the config's)",
     )
+    parser.add_argument(
+        "--max-piece-residual",
+        type=float,
+        help="touching segments on one sphere within this share of its radius are joined"
+        " (default: the config's)",
+    )
 
 
-def min_thickness(args: argparse.Namespace, config: dict[str, Any]) -> float:
-    """``--min-thickness``, else config ``segment.min_thickness``."""
-    return config["segment"]["min_thickness"] if args.min_thickness is None else args.min_thickness
+def shape_rules(args: argparse.Namespace, config: dict[str, Any]) -> tuple[float, float]:
+    """``(min_thickness, max_piece_residual)``: the options, else config ``segment``'s."""
+    given = (args.min_thickness, args.max_piece_residual)
+    keys = ("min_thickness", "max_piece_residual")
+    return tuple(config["segment"][k] if v is None else v for k, v in zip(keys, given))
 
 
 def config_and_checkpoint(

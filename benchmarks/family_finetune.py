@@ -56,12 +56,13 @@ def fruit_pq(
     bandwidth: float,
     tables: list[PointTable],
     min_points: int,
-    min_thickness: float,
+    shape: tuple[float, float],
 ) -> float:
-    """Fruit PQ (%) of ``tables`` pooled, leaf blades left out as ``fruitpipe segment infer`` does."""
+    """Fruit PQ (%) of ``tables`` pooled, leaf blades left out and pieces joined (``shape``: the
+    config's ``min_thickness``, ``max_piece_residual``) as ``fruitpipe segment infer`` does."""
     evaluator = PanopticEvaluator(min_points=min_points)
     for table in tables:
-        pred = segment_row(net, table.xyz, table.rgb, cfg.infer, bandwidth, min_thickness)
+        pred = segment_row(net, table.xyz, table.rgb, cfg.infer, bandwidth, *shape)
         evaluator.add(table.instance, pred.instance)
     return 100 * evaluator.scores()["fruit"].pq
 
@@ -98,7 +99,8 @@ def main() -> None:
         parser.error("--seasons must be at least 1 and --sessions at least 3")
     config, shipped, shipped_cfg, bandwidth = config_and_checkpoint(parser, args.model)
     configure_torch(args.threads)
-    min_points, thickness = config["segment"]["evaluate"]["min_points"], config["segment"]["min_thickness"]
+    min_points = config["segment"]["evaluate"]["min_points"]
+    shape = (config["segment"]["min_thickness"], config["segment"]["max_piece_residual"])
     scratch_cfg, tune_cfg = training_settings(config)
     start = {k: v.clone() for k, v in shipped.state_dict().items()}
     rows = []
@@ -114,16 +116,14 @@ def main() -> None:
             tables = season_tables(seed, args.role, config, args.sessions)
         scored = tables[2:]
         train, val = (tables[:2], []) if args.both_weeks else (tables[:1], tables[1:2])
-        row = [fruit_pq(shipped, shipped_cfg, bandwidth, scored, min_points, thickness)]
+        row = [fruit_pq(shipped, shipped_cfg, bandwidth, scored, min_points, shape)]
         result = train_segmenter(train, val, tune_cfg, min_points, init=start, init_bandwidth=bandwidth)
-        row.append(fruit_pq(trained(result, tune_cfg), tune_cfg, bandwidth, scored, min_points, thickness))
+        row.append(fruit_pq(trained(result, tune_cfg), tune_cfg, bandwidth, scored, min_points, shape))
         line = f"{seed}  {row[0]:7.1f}  {row[1]:10.1f} ({result.epoch})"
         if args.scratch:
             fresh = train_segmenter(tables[:1], tables[1:2], scratch_cfg, min_points)
             row.append(
-                fruit_pq(
-                    trained(fresh, scratch_cfg), scratch_cfg, fresh.bandwidth, scored, min_points, thickness
-                )
+                fruit_pq(trained(fresh, scratch_cfg), scratch_cfg, fresh.bandwidth, scored, min_points, shape)
             )
             kept = "scratch" if better_on_val(result, fresh) is fresh else "fine-tuned"
             line += f"  {row[2]:7.1f}  (val {kept_val_pq(result):.1f} / {kept_val_pq(fresh):.1f}: {kept})"

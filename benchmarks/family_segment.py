@@ -1,7 +1,7 @@
 """The shipped segmenter on held-out family members, in memory: fruit PQ without the workflow.
 
 usage: python benchmarks/family_segment.py [--model models/segmenter.pt] [--seasons 6] [--sessions 5]
-                                           [--min-thickness T]
+                                           [--min-thickness T] [--max-piece-residual R]
 
 Each of the first K ``test`` members (docs/synth.md) is generated at the pretraining's size and
 its weeks 3 onwards are segmented on the generated points put in the row frame by their true pose
@@ -16,7 +16,7 @@ import argparse
 import dataclasses
 
 import numpy as np
-from checkpoint import ROOT, add_thickness_argument, config_and_checkpoint, min_thickness
+from checkpoint import ROOT, add_shape_arguments, config_and_checkpoint, shape_rules
 
 from fruitpipe.metrics.panoptic import PanopticEvaluator
 from fruitpipe.segment.infer import segment_row
@@ -31,13 +31,13 @@ def main() -> None:
     parser.add_argument("--model", default=str(ROOT / "models" / "segmenter.pt"))
     parser.add_argument("--seasons", type=int, default=6)
     parser.add_argument("--sessions", type=int, default=5, help="weeks per season (at least 3)")
-    add_thickness_argument(parser)
+    add_shape_arguments(parser)
     args = parser.parse_args()
     if args.seasons < 1 or args.sessions < 3:
         parser.error("--seasons must be at least 1 and --sessions at least 3")
     config, net, cfg, bandwidth = config_and_checkpoint(parser, args.model)
     min_points = config["segment"]["evaluate"]["min_points"]
-    thickness = min_thickness(args, config)
+    shape = shape_rules(args, config)
     pooled, scores = PanopticEvaluator(min_points=min_points), []
     print("season  fruit PQ  segments")
     for seed in role_seeds("test", args.seasons):
@@ -47,7 +47,7 @@ def main() -> None:
         for session in generate_season(params, season_seed).sessions[2:]:
             points = session.points()
             pred = segment_row(
-                net, to_frame(session.to_row, points.xyz), points.rgb, cfg.infer, bandwidth, thickness
+                net, to_frame(session.to_row, points.xyz), points.rgb, cfg.infer, bandwidth, *shape
             )
             for e in (evaluator, pooled):
                 e.add(points.instance, pred.instance)

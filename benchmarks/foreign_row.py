@@ -1,6 +1,7 @@
 """The shipped segmenter on strawberry rows drawn by a second, independent generator.
 
 usage: python benchmarks/foreign_row.py [--rows 6] [--row-length 1.0] [--first-seed 0] [--leaf-rise R]
+                                        [--min-thickness T] [--max-piece-residual R]
 
 Every figure of the season family (docs/synth.md) is measured on rows of one generator, and a
 network can learn a generator's habits rather than strawberries. This script builds rows
@@ -28,7 +29,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from checkpoint import ROOT, add_thickness_argument, config_and_checkpoint, min_thickness
+from checkpoint import ROOT, add_shape_arguments, config_and_checkpoint, shape_rules
 
 from fruitpipe.metrics.panoptic import PanopticEvaluator
 from fruitpipe.segment.infer import segment_row
@@ -263,18 +264,18 @@ def main() -> None:
     parser.add_argument("--model", default=str(ROOT / "models" / "segmenter.pt"))
     parser.add_argument("--leaf-rise", type=float, help="every row's leaf_rise instead of its draw "
                         "(the other draws stay the row's)")  # fmt: skip
-    add_thickness_argument(parser)
+    add_shape_arguments(parser)
     args = parser.parse_args()
     if args.rows < 1 or args.row_length <= 0:
         parser.error("--rows must be at least 1 and --row-length positive")
     fixed = {} if args.leaf_rise is None else {"leaf_rise": args.leaf_rise}
     config, net, cfg, bandwidth = config_and_checkpoint(parser, args.model)
     min_points = config["segment"]["evaluate"]["min_points"]
-    thickness = min_thickness(args, config)
+    shape = shape_rules(args, config)
     print(
         f"model {args.model}: {cfg.infer.turns} turn(s), {cfg.infer.shifts} grid(s),"
         f" bandwidth {bandwidth:g} ({cfg.infer.bandwidth_unit}),"
-        f" segments under thickness {thickness:g} left out"
+        f" segments under thickness {shape[0]:g} left out, pieces within residual {shape[1]:g} joined"
     )
     print("seed  points  fruit  segments   PQ    SQ    RQ   seconds  leaf / stem points called fruit")
     pooled = PanopticEvaluator(min_points=min_points)
@@ -283,7 +284,7 @@ def main() -> None:
         surfaces, _ = plant_row(args.row_length, rng, **fixed)
         row = scan(surfaces, args.row_length, rng)
         start = time.perf_counter()
-        pred = segment_row(net, row.xyz, row.rgb, cfg.infer, bandwidth, thickness)
+        pred = segment_row(net, row.xyz, row.rgb, cfg.infer, bandwidth, *shape)
         seconds = time.perf_counter() - start
         evaluator = PanopticEvaluator(min_points=min_points)
         for e in (evaluator, pooled):

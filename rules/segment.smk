@@ -51,6 +51,7 @@ rule segment_infer:
         # Tiles and stitching may change without retraining; the model block is checked against the model's.
         settings=step_settings("segment.preset", f"{SEGMENT_PRESET}.infer", f"{SEGMENT_PRESET}.model"),
         min_thickness=config["segment"]["min_thickness"],
+        max_piece_residual=config["segment"]["max_piece_residual"],
     threads: 2
     resources:
         mem_mb=4000,
@@ -58,7 +59,7 @@ rule segment_infer:
     shell:
         "fruitpipe segment infer --model {input.model:q} --points {input.points:q}"
         " --settings {params.settings:q} --threads {threads} --name minkpanoptic"
-        " --min-thickness {params.min_thickness}"
+        " --min-thickness {params.min_thickness} --max-piece-residual {params.max_piece_residual}"
         " --out-instances {output.instances:q} --out-fruits {output.fruits:q} 2> {log:q}"
 
 

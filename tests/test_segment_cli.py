@@ -194,6 +194,11 @@ def test_bad_inputs_give_one_line_and_no_output(rows, capsys):
             "--min-thickness must be in [0, 1), got 1.5",
         ),
         (
+            ["segment", "infer", "--model", str(p["test"]), "--points", str(p["test"]), "--name", "x"]
+            + ["--max-piece-residual", "-0.5", "--out-instances", str(out), "--out-fruits", str(out)],
+            "--max-piece-residual must be in [0, 1), got -0.5",
+        ),
+        (
             [
                 "segment",
                 "train",

@@ -481,6 +481,16 @@ properties:
         minimum: 0
         exclusiveMaximum: 1
         default: 0.15
+      max_piece_residual:
+        description: >-
+          After leaf blades are left out, touching segments of the learned segmenter are joined,
+          the best-fitting pair first, while each one's points lie on the sphere fitted to both
+          within this share of its radius (root mean square): pieces of one fruit that mean shift
+          cut apart (segment/pieces.py). 0 joins none.
+        type: number
+        minimum: 0
+        exclusiveMaximum: 1
+        default: 0.12
       presets:
         description: >
           Named presets, name -> preset; a preset may give only what differs from the defaults

@@ -26,6 +26,7 @@ from fruitpipe.geometry.tiles import Tile, make_tiles, row_axis, stitch
 from fruitpipe.segment.data import bbox_middle
 from fruitpipe.segment.meanshift import mean_shift
 from fruitpipe.segment.model import PanopticNet
+from fruitpipe.segment.pieces import merge_pieces
 from fruitpipe.segment.settings import InferConfig
 from fruitpipe.segment.shape import drop_sheets
 
@@ -54,6 +55,7 @@ class RowPrediction:
     network_seconds: float = 0.0
     clustering_seconds: float = 0.0
     sheets_dropped: int = 0  # segments made background as leaf blades (segment/shape.py)
+    pieces_joined: int = 0  # joins of touching segments on one sphere (segment/pieces.py)
 
 
 def row_tiles(xyz: np.ndarray, cfg: InferConfig) -> tuple[np.ndarray, list[Tile]]:
@@ -204,9 +206,11 @@ def segment_row(
     cfg: InferConfig,
     bandwidth: float,
     min_thickness: float = 0.0,
+    max_piece_residual: float = 0.0,
 ) -> RowPrediction:
     """Instances of a whole row, with the time split between network and clustering; segments
-    thinner than ``min_thickness`` are leaf blades and become background (:mod:`.shape`)."""
+    thinner than ``min_thickness`` are leaf blades and become background (:mod:`.shape`), then
+    touching segments on one sphere within ``max_piece_residual`` are joined (:mod:`.pieces`)."""
     u, tiles = row_tiles(xyz, cfg)
     start = time.perf_counter()
     outputs = predict_tiles(net, xyz, rgb, tiles, cfg.turns, cfg.shifts)
@@ -214,5 +218,6 @@ def segment_row(
     scale = unit_metres(outputs, cfg)  # measured once, for the clustering and the report
     instance, confidence = cluster_and_stitch(u, outputs, bandwidth, cfg, scale)
     instance, sheets = drop_sheets(xyz, instance, min_thickness)
+    instance, joins = merge_pieces(xyz, instance, max_piece_residual)
     metres = row_bandwidth(outputs, bandwidth, cfg, scale)
-    return RowPrediction(instance, confidence, metres, mid - start, time.perf_counter() - mid, sheets)
+    return RowPrediction(instance, confidence, metres, mid - start, time.perf_counter() - mid, sheets, joins)

@@ -4,6 +4,8 @@ Tiles, stitching and the voxel grids per view come from the selected preset's ``
 ``--settings`` (they may change without retraining); the mean-shift bandwidth and the turns are
 the checkpoint's. ``--min-thickness`` makes segments flatter than that share of their length
 background: they are leaf blades (config ``segment.min_thickness``, :mod:`fruitpipe.segment.shape`).
+``--max-piece-residual`` then joins touching segments that lie on one sphere: pieces of one fruit
+(config ``segment.max_piece_residual``, :mod:`fruitpipe.segment.pieces`).
 """
 
 from __future__ import annotations
@@ -28,6 +30,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="segments thinner than this share of their length are leaf blades, not fruit "
         "(default: a 30° sphere cap's, segment.shape.DEFAULT_MIN_THICKNESS; 0 keeps every segment)",
     )
+    parser.add_argument(
+        "--max-piece-residual",
+        type=float,
+        help="touching segments whose points lie on their union's sphere within this share of its "
+        "radius are joined (default: segment.pieces.DEFAULT_MAX_RESIDUAL; 0 joins none)",
+    )
     add_prediction_outputs(parser)
 
 
@@ -36,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.io.points import read_points
     from fruitpipe.log import log, timed
     from fruitpipe.segment.infer import segment_row
+    from fruitpipe.segment.pieces import DEFAULT_MAX_RESIDUAL
     from fruitpipe.segment.predictions import write_predictions
     from fruitpipe.segment.settings import select_preset, settings_infer
     from fruitpipe.segment.shape import DEFAULT_MIN_THICKNESS
@@ -44,8 +53,10 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.torch_setup import configure_torch
 
     thickness = DEFAULT_MIN_THICKNESS if args.min_thickness is None else args.min_thickness
-    if not 0 <= thickness < 1:
-        raise FruitpipeError(f"--min-thickness must be in [0, 1), got {thickness}")
+    residual = DEFAULT_MAX_RESIDUAL if args.max_piece_residual is None else args.max_piece_residual
+    for option, value in (("--min-thickness", thickness), ("--max-piece-residual", residual)):
+        if not 0 <= value < 1:
+            raise FruitpipeError(f"{option} must be in [0, 1), got {value}")
     configure_torch(args.threads)
     net, cfg, bandwidth = load_checkpoint(args.model)
     name, preset = select_preset(read_settings(args.settings, "segment infer")["segment"])
@@ -53,17 +64,22 @@ def run(args: argparse.Namespace) -> int:
     infer = settings_infer(cfg.infer, preset)
     points = read_points(args.points)
     with timed(f"segmenting {len(points)} points"):
-        pred = segment_row(net, points.xyz, points.rgb, infer, bandwidth, thickness)
+        pred = segment_row(net, points.xyz, points.rgb, infer, bandwidth, thickness, residual)
     log.info(
         "network %.2f s, clustering %.2f s, bandwidth %.4g m; %d segments thinner than %g left out"
-        " as leaf blades", pred.network_seconds, pred.clustering_seconds, pred.bandwidth_m,
-        pred.sheets_dropped, thickness,
+        " as leaf blades, %d joins of pieces on one sphere (residual %g)", pred.network_seconds,
+        pred.clustering_seconds, pred.bandwidth_m, pred.sheets_dropped, thickness,
+        pred.pieces_joined, residual,
     )  # fmt: skip
     write_predictions(
         args,
         points,
         pred.instance,
         pred.confidence,
-        {"bandwidth": f"{pred.bandwidth_m:.6g}", "min_thickness": str(thickness)},
+        {
+            "bandwidth": f"{pred.bandwidth_m:.6g}",
+            "min_thickness": str(thickness),
+            "max_piece_residual": str(residual),
+        },
     )
     return 0
