@@ -33,11 +33,16 @@ def add_shape_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def shape_rules(args: argparse.Namespace, config: dict[str, Any]) -> tuple[float, float]:
-    """``(min_thickness, max_piece_residual)``: the options, else config ``segment``'s."""
-    given = (args.min_thickness, args.max_piece_residual)
-    keys = ("min_thickness", "max_piece_residual")
-    return tuple(config["segment"][k] if v is None else v for k, v in zip(keys, given))
+def shape_rules(
+    parser: argparse.ArgumentParser, args: argparse.Namespace, config: dict[str, Any]
+) -> tuple[float, float]:
+    """``(min_thickness, max_piece_residual)``: the options, else config ``segment``'s; a value
+    outside [0, 1) is the parser's one-line error."""
+    given = {"min_thickness": args.min_thickness, "max_piece_residual": args.max_piece_residual}
+    for key, value in given.items():
+        if value is not None and not 0 <= value < 1:
+            parser.error(f"--{key.replace('_', '-')} must be in [0, 1), got {value}")
+    return tuple(config["segment"][k] if v is None else v for k, v in given.items())
 
 
 def config_and_checkpoint(

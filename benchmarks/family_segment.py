@@ -37,7 +37,7 @@ def main() -> None:
         parser.error("--seasons must be at least 1 and --sessions at least 3")
     config, net, cfg, bandwidth = config_and_checkpoint(parser, args.model)
     min_points = config["segment"]["evaluate"]["min_points"]
-    shape = shape_rules(args, config)
+    shape = shape_rules(parser, args, config)
     pooled, scores = PanopticEvaluator(min_points=min_points), []
     print("season  fruit PQ  segments")
     for seed in role_seeds("test", args.seasons):

@@ -271,7 +271,7 @@ def main() -> None:
     fixed = {} if args.leaf_rise is None else {"leaf_rise": args.leaf_rise}
     config, net, cfg, bandwidth = config_and_checkpoint(parser, args.model)
     min_points = config["segment"]["evaluate"]["min_points"]
-    shape = shape_rules(args, config)
+    shape = shape_rules(parser, args, config)
     print(
         f"model {args.model}: {cfg.infer.turns} turn(s), {cfg.infer.shifts} grid(s),"
         f" bandwidth {bandwidth:g} ({cfg.infer.bandwidth_unit}),"
