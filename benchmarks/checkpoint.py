@@ -17,9 +17,19 @@ from fruitpipe.settings import resolve
 ROOT = Path(__file__).resolve().parents[1]
 
 
+#: config ``segment``'s rules after clustering, in ``segment_row``'s order of arguments.
+SHAPE_KEYS = ("min_thickness", "max_piece_residual", "min_confidence")
+
+
+def config_shape(config: dict[str, Any]) -> tuple[float, float, float]:
+    """The config's rules after clustering, as ``fruitpipe segment infer`` applies them."""
+    return tuple(config["segment"][key] for key in SHAPE_KEYS)
+
+
 def add_shape_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--min-thickness`` and ``--max-piece-residual``: the leaf-blade filter and the join of
-    pieces of ``fruitpipe segment infer``, to compare with 0."""
+    """``--min-thickness``, ``--max-piece-residual`` and ``--min-confidence``: the leaf-blade
+    filter, the join of pieces and the unsure-segment filter of ``fruitpipe segment infer``, to
+    compare with 0."""
     parser.add_argument(
         "--min-thickness",
         type=float,
@@ -31,14 +41,19 @@ def add_shape_arguments(parser: argparse.ArgumentParser) -> None:
         help="touching segments on one sphere within this share of its radius are joined"
         " (default: the config's)",
     )
+    parser.add_argument(
+        "--min-confidence",
+        type=float,
+        help="segments whose mean fruit probability is under this are left out (default: the config's)",
+    )
 
 
 def shape_rules(
     parser: argparse.ArgumentParser, args: argparse.Namespace, config: dict[str, Any]
-) -> tuple[float, float]:
-    """``(min_thickness, max_piece_residual)``: the options, else config ``segment``'s; a value
-    outside [0, 1) is the parser's one-line error."""
-    given = {"min_thickness": args.min_thickness, "max_piece_residual": args.max_piece_residual}
+) -> tuple[float, float, float]:
+    """``(min_thickness, max_piece_residual, min_confidence)``: the options, else config
+    ``segment``'s; a value outside [0, 1) is the parser's one-line error."""
+    given = {key: getattr(args, key) for key in SHAPE_KEYS}
     for key, value in given.items():
         if value is not None and not 0 <= value < 1:
             parser.error(f"--{key.replace('_', '-')} must be in [0, 1), got {value}")

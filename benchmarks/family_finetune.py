@@ -22,7 +22,7 @@ import argparse
 import dataclasses
 
 import numpy as np
-from checkpoint import ROOT, config_and_checkpoint
+from checkpoint import ROOT, config_and_checkpoint, config_shape
 from foreign_season import season_weeks
 
 from fruitpipe.io.points import PointTable
@@ -56,10 +56,10 @@ def fruit_pq(
     bandwidth: float,
     tables: list[PointTable],
     min_points: int,
-    shape: tuple[float, float],
+    shape: tuple[float, float, float],
 ) -> float:
-    """Fruit PQ (%) of ``tables`` pooled, leaf blades left out and pieces joined (``shape``: the
-    config's ``min_thickness``, ``max_piece_residual``) as ``fruitpipe segment infer`` does."""
+    """Fruit PQ (%) of ``tables`` pooled, leaf blades left out, pieces joined and unsure segments
+    left out (``shape``: :func:`checkpoint.config_shape`) as ``fruitpipe segment infer`` does."""
     evaluator = PanopticEvaluator(min_points=min_points)
     for table in tables:
         pred = segment_row(net, table.xyz, table.rgb, cfg.infer, bandwidth, *shape)
@@ -100,7 +100,7 @@ def main() -> None:
     config, shipped, shipped_cfg, bandwidth = config_and_checkpoint(parser, args.model)
     configure_torch(args.threads)
     min_points = config["segment"]["evaluate"]["min_points"]
-    shape = (config["segment"]["min_thickness"], config["segment"]["max_piece_residual"])
+    shape = config_shape(config)
     scratch_cfg, tune_cfg = training_settings(config)
     start = {k: v.clone() for k, v in shipped.state_dict().items()}
     rows = []

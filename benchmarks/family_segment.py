@@ -2,6 +2,7 @@
 
 usage: python benchmarks/family_segment.py [--model models/segmenter.pt] [--seasons 6] [--sessions 5]
                                            [--min-thickness T] [--max-piece-residual R]
+                                           [--min-confidence C]
 
 Each of the first K ``test`` members (docs/synth.md) is generated at the pretraining's size and
 its weeks 3 onwards are segmented on the generated points put in the row frame by their true pose

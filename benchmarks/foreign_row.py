@@ -2,6 +2,7 @@
 
 usage: python benchmarks/foreign_row.py [--rows 6] [--row-length 1.0] [--first-seed 0] [--leaf-rise R]
                                         [--min-thickness T] [--max-piece-residual R]
+                                        [--min-confidence C]
 
 Every figure of the season family (docs/synth.md) is measured on rows of one generator, and a
 network can learn a generator's habits rather than strawberries. This script builds rows
@@ -275,7 +276,8 @@ def main() -> None:
     print(
         f"model {args.model}: {cfg.infer.turns} turn(s), {cfg.infer.shifts} grid(s),"
         f" bandwidth {bandwidth:g} ({cfg.infer.bandwidth_unit}),"
-        f" segments under thickness {shape[0]:g} left out, pieces within residual {shape[1]:g} joined"
+        f" segments under thickness {shape[0]:g} left out, pieces within residual {shape[1]:g} joined,"
+        f" segments of mean fruit probability under {shape[2]:g} left out"
     )
     print("seed  points  fruit  segments   PQ    SQ    RQ   seconds  leaf / stem points called fruit")
     pooled = PanopticEvaluator(min_points=min_points)

@@ -25,7 +25,7 @@ import argparse
 import dataclasses
 
 import numpy as np
-from checkpoint import ROOT, config_and_checkpoint
+from checkpoint import ROOT, config_and_checkpoint, config_shape
 from family_finetune import fruit_pq, trained, training_settings
 from foreign_row import SITE_SCANNER, plant_row, row_draws, scan, scanner_draws
 
@@ -66,7 +66,7 @@ def main() -> None:
     config, shipped, shipped_cfg, bandwidth = config_and_checkpoint(parser, args.model)
     configure_torch(args.threads)
     min_points = config["segment"]["evaluate"]["min_points"]
-    shape = (config["segment"]["min_thickness"], config["segment"]["max_piece_residual"])
+    shape = config_shape(config)
     scratch_cfg, tune_cfg = training_settings(config)
     given = {"epochs": args.epochs, "lr": args.lr, "val_every": args.val_every}
     train_cfg = dataclasses.replace(tune_cfg.train, **{k: v for k, v in given.items() if v is not None})

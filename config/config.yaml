@@ -99,6 +99,7 @@ segment:
   preset: cpu               # cpu (2 CPU cores, a few minutes) | paper (the paper's settings, GPU) | tiny (tests)
   min_thickness: 0.15       # segments flatter than this (smallest / largest spread) are leaf blades, not fruit (0 keeps all)
   max_piece_residual: 0.12  # touching segments on one sphere within this share of its radius are one fruit (0 joins none)
+  min_confidence: 0.8       # segments whose points' mean fruit probability is under this are not fruit (0 keeps all)
   presets:
     cpu:
       model:

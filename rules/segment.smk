@@ -52,6 +52,7 @@ rule segment_infer:
         settings=step_settings("segment.preset", f"{SEGMENT_PRESET}.infer", f"{SEGMENT_PRESET}.model"),
         min_thickness=config["segment"]["min_thickness"],
         max_piece_residual=config["segment"]["max_piece_residual"],
+        min_confidence=config["segment"]["min_confidence"],
     threads: 2
     resources:
         mem_mb=4000,
@@ -60,6 +61,7 @@ rule segment_infer:
         "fruitpipe segment infer --model {input.model:q} --points {input.points:q}"
         " --settings {params.settings:q} --threads {threads} --name minkpanoptic"
         " --min-thickness {params.min_thickness} --max-piece-residual {params.max_piece_residual}"
+        " --min-confidence {params.min_confidence}"
         " --out-instances {output.instances:q} --out-fruits {output.fruits:q} 2> {log:q}"
 
 

@@ -199,6 +199,11 @@ def test_bad_inputs_give_one_line_and_no_output(rows, capsys):
             "--max-piece-residual must be in [0, 1), got -0.5",
         ),
         (
+            ["segment", "infer", "--model", str(p["test"]), "--points", str(p["test"]), "--name", "x"]
+            + ["--min-confidence", "1", "--out-instances", str(out), "--out-fruits", str(out)],
+            "--min-confidence must be in [0, 1), got 1.0",
+        ),
+        (
             [
                 "segment",
                 "train",
@@ -300,8 +305,10 @@ def test_bandwidth_is_chosen_anew_in_another_unit_with_the_weights_kept(rows, ca
         ev = PanopticEvaluator(min_points=20)
         ev.add(val.instance, cluster_and_stitch(u, outputs, bandwidth, cfg.infer)[0])
         assert 100 * ev.scores()["fruit"].pq == pytest.approx(pq, abs=1e-4)
-    # The workflow's inference clusters with it, and reports the row's bandwidth in metres.
+    # The workflow's inference clusters with it, and reports the row's bandwidth in metres (every
+    # segment kept: a network of a few steps is unsure of all of them).
     infer = ["segment", "infer", "--model", str(out), "--points", str(p["test"]), "--settings", settings]
+    infer += ["--min-confidence", "0"]
     instances, fruits = folder / "extent_instances.parquet", folder / "extent_fruits.parquet"
     outputs = ["--name", "minkpanoptic", "--out-instances", str(instances), "--out-fruits", str(fruits)]
     assert main([*infer, *outputs]) == 0

@@ -491,6 +491,15 @@ properties:
         minimum: 0
         exclusiveMaximum: 1
         default: 0.12
+      min_confidence:
+        description: >-
+          Last, segments of the learned segmenter whose points' mean fruit probability is under
+          this become background: the network is unsure of them, and off the family they are
+          mostly bits of leaves, stems and calyces (segment/unsure.py). 0 keeps every segment.
+        type: number
+        minimum: 0
+        exclusiveMaximum: 1
+        default: 0.8
       presets:
         description: >
           Named presets, name -> preset; a preset may give only what differs from the defaults

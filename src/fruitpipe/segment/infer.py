@@ -29,6 +29,7 @@ from fruitpipe.segment.model import PanopticNet
 from fruitpipe.segment.pieces import merge_pieces
 from fruitpipe.segment.settings import InferConfig
 from fruitpipe.segment.shape import drop_sheets
+from fruitpipe.segment.unsure import drop_unsure
 
 CENTRE_NEIGHBOURS = 8  # fruit points whose predicted centres a point's is compared with
 MIN_BANDWIDTH = 1e-4  # (m) keeps mean shift defined on a row whose fruit points all agree
@@ -56,6 +57,7 @@ class RowPrediction:
     clustering_seconds: float = 0.0
     sheets_dropped: int = 0  # segments made background as leaf blades (segment/shape.py)
     pieces_joined: int = 0  # joins of touching segments on one sphere (segment/pieces.py)
+    unsure_dropped: int = 0  # segments made background for a low mean fruit probability (segment/unsure.py)
 
 
 def row_tiles(xyz: np.ndarray, cfg: InferConfig) -> tuple[np.ndarray, list[Tile]]:
@@ -207,10 +209,12 @@ def segment_row(
     bandwidth: float,
     min_thickness: float = 0.0,
     max_piece_residual: float = 0.0,
+    min_confidence: float = 0.0,
 ) -> RowPrediction:
     """Instances of a whole row, with the time split between network and clustering; segments
     thinner than ``min_thickness`` are leaf blades and become background (:mod:`.shape`), then
-    touching segments on one sphere within ``max_piece_residual`` are joined (:mod:`.pieces`)."""
+    touching segments on one sphere within ``max_piece_residual`` are joined (:mod:`.pieces`),
+    and segments whose mean fruit probability is under ``min_confidence`` dropped (:mod:`.unsure`)."""
     u, tiles = row_tiles(xyz, cfg)
     start = time.perf_counter()
     outputs = predict_tiles(net, xyz, rgb, tiles, cfg.turns, cfg.shifts)
@@ -219,5 +223,7 @@ def segment_row(
     instance, confidence = cluster_and_stitch(u, outputs, bandwidth, cfg, scale)
     instance, sheets = drop_sheets(xyz, instance, min_thickness)
     instance, joins = merge_pieces(xyz, instance, max_piece_residual)
+    instance, unsure = drop_unsure(instance, confidence, min_confidence)
     metres = row_bandwidth(outputs, bandwidth, cfg, scale)
-    return RowPrediction(instance, confidence, metres, mid - start, time.perf_counter() - mid, sheets, joins)
+    seconds = time.perf_counter() - mid
+    return RowPrediction(instance, confidence, metres, mid - start, seconds, sheets, joins, unsure)

@@ -5,7 +5,9 @@ Tiles, stitching and the voxel grids per view come from the selected preset's ``
 the checkpoint's. ``--min-thickness`` makes segments flatter than that share of their length
 background: they are leaf blades (config ``segment.min_thickness``, :mod:`fruitpipe.segment.shape`).
 ``--max-piece-residual`` then joins touching segments that lie on one sphere: pieces of one fruit
-(config ``segment.max_piece_residual``, :mod:`fruitpipe.segment.pieces`).
+(config ``segment.max_piece_residual``, :mod:`fruitpipe.segment.pieces`). ``--min-confidence``
+last makes segments whose mean fruit probability is under it background: the network is unsure
+of them (config ``segment.min_confidence``, :mod:`fruitpipe.segment.unsure`).
 """
 
 from __future__ import annotations
@@ -36,6 +38,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="touching segments whose points lie on their union's sphere within this share of its "
         "radius are joined (default: segment.pieces.DEFAULT_MAX_RESIDUAL; 0 joins none)",
     )
+    parser.add_argument(
+        "--min-confidence",
+        type=float,
+        help="segments whose points' mean fruit probability is under this are not fruit "
+        "(default: segment.unsure.DEFAULT_MIN_CONFIDENCE; 0 keeps every segment)",
+    )
     add_prediction_outputs(parser)
 
 
@@ -49,12 +57,19 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.segment.settings import select_preset, settings_infer
     from fruitpipe.segment.shape import DEFAULT_MIN_THICKNESS
     from fruitpipe.segment.train import check_fits, load_checkpoint
+    from fruitpipe.segment.unsure import DEFAULT_MIN_CONFIDENCE
     from fruitpipe.settings import read_settings
     from fruitpipe.torch_setup import configure_torch
 
     thickness = DEFAULT_MIN_THICKNESS if args.min_thickness is None else args.min_thickness
     residual = DEFAULT_MAX_RESIDUAL if args.max_piece_residual is None else args.max_piece_residual
-    for option, value in (("--min-thickness", thickness), ("--max-piece-residual", residual)):
+    unsure = DEFAULT_MIN_CONFIDENCE if args.min_confidence is None else args.min_confidence
+    options = (
+        ("--min-thickness", thickness),
+        ("--max-piece-residual", residual),
+        ("--min-confidence", unsure),
+    )
+    for option, value in options:
         if not 0 <= value < 1:
             raise FruitpipeError(f"{option} must be in [0, 1), got {value}")
     configure_torch(args.threads)
@@ -64,12 +79,13 @@ def run(args: argparse.Namespace) -> int:
     infer = settings_infer(cfg.infer, preset)
     points = read_points(args.points)
     with timed(f"segmenting {len(points)} points"):
-        pred = segment_row(net, points.xyz, points.rgb, infer, bandwidth, thickness, residual)
+        pred = segment_row(net, points.xyz, points.rgb, infer, bandwidth, thickness, residual, unsure)
     log.info(
         "network %.2f s, clustering %.2f s, bandwidth %.4g m; %d segments thinner than %g left out"
-        " as leaf blades, %d joins of pieces on one sphere (residual %g)", pred.network_seconds,
-        pred.clustering_seconds, pred.bandwidth_m, pred.sheets_dropped, thickness,
-        pred.pieces_joined, residual,
+        " as leaf blades, %d joins of pieces on one sphere (residual %g), %d segments of mean fruit"
+        " probability under %g left out", pred.network_seconds, pred.clustering_seconds,
+        pred.bandwidth_m, pred.sheets_dropped, thickness, pred.pieces_joined, residual,
+        pred.unsure_dropped, unsure,
     )  # fmt: skip
     write_predictions(
         args,
@@ -80,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
             "bandwidth": f"{pred.bandwidth_m:.6g}",
             "min_thickness": str(thickness),
             "max_piece_residual": str(residual),
+            "min_confidence": str(unsure),
         },
     )
     return 0
