@@ -56,7 +56,8 @@ def test_the_default_pretraining_plans_its_members_and_one_job_per_model(tiny_se
 
 def test_pretraining_installs_reproducible_models_with_cards(tiny_season, tmp_path):
     out = tmp_path / "models"
-    segment = {"preset": "tiny", "classical": {"n_trials": 4}}
+    # min_confidence 0: the tiny network is unsure of every segment, and the tied pairs need some.
+    segment = {"preset": "tiny", "classical": {"n_trials": 4}, "min_confidence": 0}
     write_config(tmp_path, tiny_season / "sessions.tsv", pretrain=tiny_pretrain(out), segment=segment)
     run_snakemake(tmp_path, "pretrain", timeout=900)
     record = json.loads((tmp_path / "results" / "pretrain" / "installed.json").read_text())

@@ -201,6 +201,17 @@ def test_short_training_improves_validation_mf1(pair):
     assert info["calibrated_val_mF1"] == pytest.approx(validation_mf1(model, [split_along_row(pair, 0.2)[1]]))
 
 
+def test_a_pair_with_no_current_fruit_is_left_out_of_training(pair):
+    """A segmenter that found no fruit in a session gives a pair with nothing to match: training
+    goes on as if it were not there."""
+    cfg = MatcherTraining(steps=10, eval_every=5, window_fruit=24, seed=0, lr=1e-3)
+    empty = Pair(pair.previous, pair.current.take(np.zeros(0, np.int64)))
+    alone, info_alone = train_model([pair], SUPPORT, MATCHER, cfg)
+    beside, info_beside = train_model([empty, pair], SUPPORT, MATCHER, cfg)
+    assert info_beside["history"] == info_alone["history"]
+    assert all(torch.equal(v, beside.state_dict()[k]) for k, v in alone.state_dict().items())
+
+
 def test_on_a_tie_fine_tuning_keeps_the_shipped_weights_and_bias(pair, monkeypatch):
     # Every checkpoint scores the same: from scratch the later weights win the tie; fine-tuning
     # keeps its start (it learned from many pairs, the row's validation strip is small).

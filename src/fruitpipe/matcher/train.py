@@ -226,6 +226,9 @@ def train_model(
     scored as step 0, the model to beat on validation; its no-match biases are kept."""
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
+    # A pair whose current session has no fruit (a segmenter that found none there) has nothing
+    # to match and no row to cut along.
+    pairs = [p for p in pairs if len(p.current)]
     splits = [split_along_row(p, cfg.val_fraction) for p in pairs]
     train_parts = [t for t, _ in splits if len(t.current)]
     val_parts = [v for _, v in splits if len(v.current)]
