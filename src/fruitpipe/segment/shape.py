@@ -13,6 +13,9 @@ thickness is its range noise and curl over its length (a few hundredths).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from functools import partial
+
 import numpy as np
 
 #: Just under a 30° sphere cap: thinner than almost any fruit segment, thicker than a flat leaflet.
@@ -43,14 +46,26 @@ def segment_thickness(xyz: np.ndarray, instance: np.ndarray) -> tuple[np.ndarray
 def drop_sheets(xyz: np.ndarray, instance: np.ndarray, min_thickness: float) -> tuple[np.ndarray, int]:
     """``instance`` with every segment thinner than ``min_thickness`` made background, and how
     many were dropped (0 keeps every segment)."""
-    if not 0 <= min_thickness < 1:
-        raise ValueError(f"min_thickness must be in [0, 1), got {min_thickness}")
-    if min_thickness == 0:
+    return drop_below(instance, min_thickness, "min_thickness", partial(segment_thickness, xyz, instance))
+
+
+def drop_below(
+    instance: np.ndarray,
+    threshold: float,
+    name: str,
+    measure: Callable[[], tuple[np.ndarray, np.ndarray]],
+) -> tuple[np.ndarray, int]:
+    """``instance`` with every segment whose value is under ``threshold`` made background (a copy;
+    the input when none is), and how many were; ``measure()`` gives ``(ids, values)`` and is not
+    called at threshold 0, which keeps every segment. ``name`` is the setting's, for the error."""
+    if not 0 <= threshold < 1:
+        raise ValueError(f"{name} must be in [0, 1), got {threshold}")
+    if threshold == 0:
         return instance, 0
-    ids, thickness = segment_thickness(xyz, instance)
-    sheets = ids[thickness < min_thickness]
-    if len(sheets) == 0:
+    ids, values = measure()
+    under = ids[values < threshold]
+    if len(under) == 0:
         return instance, 0
     out = np.asarray(instance).copy()
-    out[np.isin(out, sheets)] = 0
-    return out, len(sheets)
+    out[np.isin(out, under)] = 0
+    return out, len(under)

@@ -10,7 +10,11 @@ segment's confidence is the mean fruit probability of its points; segments under
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
+
+from fruitpipe.segment.shape import drop_below
 
 #: The tune members' best (docs/segmentation.md#unsure-segments-left-out).
 DEFAULT_MIN_CONFIDENCE = 0.8
@@ -30,14 +34,5 @@ def drop_unsure(
 ) -> tuple[np.ndarray, int]:
     """``instance`` with every segment whose mean ``confidence`` is under ``min_confidence`` made
     background, and how many were dropped (0 keeps every segment)."""
-    if not 0 <= min_confidence < 1:
-        raise ValueError(f"min_confidence must be in [0, 1), got {min_confidence}")
-    if min_confidence == 0:
-        return instance, 0
-    ids, mean = segment_confidence(instance, confidence)
-    unsure = ids[mean < min_confidence]
-    if len(unsure) == 0:
-        return instance, 0
-    out = np.asarray(instance).copy()
-    out[np.isin(out, unsure)] = 0
-    return out, len(unsure)
+    measure = partial(segment_confidence, instance, confidence)
+    return drop_below(instance, min_confidence, "min_confidence", measure)
