@@ -57,7 +57,7 @@ def shape_rules(
     for key, value in given.items():
         if value is not None and not 0 <= value < 1:
             parser.error(f"--{key.replace('_', '-')} must be in [0, 1), got {value}")
-    return tuple(config["segment"][k] if v is None else v for k, v in given.items())
+    return tuple(d if v is None else v for d, v in zip(config_shape(config), given.values()))
 
 
 def config_and_checkpoint(
