@@ -10,7 +10,9 @@ from typing import Any
 import yaml
 
 from fruitpipe.errors import FruitpipeError
-from fruitpipe.segment.settings import select_preset, settings_infer
+from fruitpipe.segment.infer import RowPrediction, segment_row
+from fruitpipe.segment.selftrain import SelfTraining, segment_self_trained, self_train_config
+from fruitpipe.segment.settings import SegmentConfig, select_preset, settings_infer
 from fruitpipe.segment.train import load_checkpoint
 from fruitpipe.settings import resolve
 
@@ -26,10 +28,40 @@ def config_shape(config: dict[str, Any]) -> tuple[float, float, float]:
     return tuple(config["segment"][key] for key in SHAPE_KEYS)
 
 
+def config_self_training(config: dict[str, Any], epochs: int | None = None) -> SelfTraining:
+    """The config's self-training on each scan (``epochs`` instead of its length when given)."""
+    section = config["segment"]
+    return SelfTraining(section["self_train_epochs"] if epochs is None else epochs, section["self_train_lr"],
+                        config["seed"])  # fmt: skip
+
+
+def segment_scan(
+    net: Any,
+    cfg: SegmentConfig,
+    xyz: Any,
+    rgb: Any,
+    bandwidth: float,
+    shape: tuple[float, float, float],
+    plan: SelfTraining,
+) -> RowPrediction:
+    """One scan segmented as ``fruitpipe segment infer`` does: the rules ``shape`` after
+    clustering, then self-trained on its own segments by ``plan`` (the checkpoint's train block
+    gives the other knobs) and segmented again."""
+    first, adapted = segment_self_trained(
+        lambda network: segment_row(network, xyz, rgb, cfg.infer, bandwidth, *shape),
+        net,
+        self_train_config(cfg, cfg.train, plan),
+        xyz,
+        rgb,
+        bandwidth,
+    )
+    return first if adapted is None else adapted
+
+
 def add_shape_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--min-thickness``, ``--max-piece-residual`` and ``--min-confidence``: the leaf-blade
-    filter, the join of pieces and the unsure-segment filter of ``fruitpipe segment infer``, to
-    compare with 0."""
+    """``--min-thickness``, ``--max-piece-residual``, ``--min-confidence`` and
+    ``--self-train-epochs``: the leaf-blade filter, the join of pieces, the unsure-segment filter
+    and the self-training of ``fruitpipe segment infer``, to compare with 0."""
     parser.add_argument(
         "--min-thickness",
         type=float,
@@ -46,6 +78,11 @@ def add_shape_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         help="segments whose mean fruit probability is under this are left out (default: the config's)",
     )
+    parser.add_argument(
+        "--self-train-epochs",
+        type=int,
+        help="epochs of self-training on each scan's own segments (default: the config's; 0: none)",
+    )
 
 
 def shape_rules(
@@ -58,6 +95,16 @@ def shape_rules(
         if value is not None and not 0 <= value < 1:
             parser.error(f"--{key.replace('_', '-')} must be in [0, 1), got {value}")
     return tuple(d if v is None else v for d, v in zip(config_shape(config), given.values()))
+
+
+def self_training(
+    parser: argparse.ArgumentParser, args: argparse.Namespace, config: dict[str, Any]
+) -> SelfTraining:
+    """``--self-train-epochs``, else the config's self-training; a negative one is the parser's error."""
+    try:
+        return config_self_training(config, args.self_train_epochs)
+    except ValueError as exc:
+        parser.error(f"--self-train-epochs: {exc}")
 
 
 def config_and_checkpoint(

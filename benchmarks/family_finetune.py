@@ -22,14 +22,14 @@ import argparse
 import dataclasses
 
 import numpy as np
-from checkpoint import ROOT, config_and_checkpoint, config_shape
+from checkpoint import ROOT, config_and_checkpoint, config_self_training, config_shape, segment_scan
 from foreign_season import season_weeks
 
 from fruitpipe.io.points import PointTable
 from fruitpipe.metrics.panoptic import PanopticEvaluator
 from fruitpipe.segment.adapt import better_on_val, kept_val_pq
-from fruitpipe.segment.infer import segment_row
 from fruitpipe.segment.model import PanopticNet
+from fruitpipe.segment.selftrain import SelfTraining
 from fruitpipe.segment.settings import SegmentConfig, segment_config, select_preset
 from fruitpipe.segment.train import TrainResult, train_segmenter
 from fruitpipe.synth import role_seeds
@@ -57,12 +57,14 @@ def fruit_pq(
     tables: list[PointTable],
     min_points: int,
     shape: tuple[float, float, float],
+    plan: SelfTraining,
 ) -> float:
     """Fruit PQ (%) of ``tables`` pooled, leaf blades left out, pieces joined and unsure segments
-    left out (``shape``: :func:`checkpoint.config_shape`) as ``fruitpipe segment infer`` does."""
+    left out (``shape``: :func:`checkpoint.config_shape`), each self-trained by ``plan``, as
+    ``fruitpipe segment infer`` does."""
     evaluator = PanopticEvaluator(min_points=min_points)
     for table in tables:
-        pred = segment_row(net, table.xyz, table.rgb, cfg.infer, bandwidth, *shape)
+        pred = segment_scan(net, cfg, table.xyz, table.rgb, bandwidth, shape, plan)
         evaluator.add(table.instance, pred.instance)
     return 100 * evaluator.scores()["fruit"].pq
 
@@ -100,7 +102,7 @@ def main() -> None:
     config, shipped, shipped_cfg, bandwidth = config_and_checkpoint(parser, args.model)
     configure_torch(args.threads)
     min_points = config["segment"]["evaluate"]["min_points"]
-    shape = config_shape(config)
+    shape, plan = config_shape(config), config_self_training(config)
     scratch_cfg, tune_cfg = training_settings(config)
     start = {k: v.clone() for k, v in shipped.state_dict().items()}
     rows = []
@@ -116,15 +118,14 @@ def main() -> None:
             tables = season_tables(seed, args.role, config, args.sessions)
         scored = tables[2:]
         train, val = (tables[:2], []) if args.both_weeks else (tables[:1], tables[1:2])
-        row = [fruit_pq(shipped, shipped_cfg, bandwidth, scored, min_points, shape)]
+        row = [fruit_pq(shipped, shipped_cfg, bandwidth, scored, min_points, shape, plan)]
         result = train_segmenter(train, val, tune_cfg, min_points, init=start, init_bandwidth=bandwidth)
-        row.append(fruit_pq(trained(result, tune_cfg), tune_cfg, bandwidth, scored, min_points, shape))
+        row.append(fruit_pq(trained(result, tune_cfg), tune_cfg, bandwidth, scored, min_points, shape, plan))
         line = f"{seed}  {row[0]:7.1f}  {row[1]:10.1f} ({result.epoch})"
         if args.scratch:
             fresh = train_segmenter(tables[:1], tables[1:2], scratch_cfg, min_points)
-            row.append(
-                fruit_pq(trained(fresh, scratch_cfg), scratch_cfg, fresh.bandwidth, scored, min_points, shape)
-            )
+            fresh_net = trained(fresh, scratch_cfg)
+            row.append(fruit_pq(fresh_net, scratch_cfg, fresh.bandwidth, scored, min_points, shape, plan))
             kept = "scratch" if better_on_val(result, fresh) is fresh else "fine-tuned"
             line += f"  {row[2]:7.1f}  (val {kept_val_pq(result):.1f} / {kept_val_pq(fresh):.1f}: {kept})"
         rows.append(row)

@@ -17,10 +17,16 @@ import argparse
 import dataclasses
 
 import numpy as np
-from checkpoint import ROOT, add_shape_arguments, config_and_checkpoint, shape_rules
+from checkpoint import (
+    ROOT,
+    add_shape_arguments,
+    config_and_checkpoint,
+    segment_scan,
+    self_training,
+    shape_rules,
+)
 
 from fruitpipe.metrics.panoptic import PanopticEvaluator
-from fruitpipe.segment.infer import segment_row
 from fruitpipe.synth import role_seeds
 from fruitpipe.synth.family import member_params
 from fruitpipe.synth.scanner import to_frame
@@ -38,7 +44,7 @@ def main() -> None:
         parser.error("--seasons must be at least 1 and --sessions at least 3")
     config, net, cfg, bandwidth = config_and_checkpoint(parser, args.model)
     min_points = config["segment"]["evaluate"]["min_points"]
-    shape = shape_rules(parser, args, config)
+    shape, plan = shape_rules(parser, args, config), self_training(parser, args, config)
     pooled, scores = PanopticEvaluator(min_points=min_points), []
     print("season  fruit PQ  segments")
     for seed in role_seeds("test", args.seasons):
@@ -47,9 +53,8 @@ def main() -> None:
         evaluator, segments = PanopticEvaluator(min_points=min_points), 0
         for session in generate_season(params, season_seed).sessions[2:]:
             points = session.points()
-            pred = segment_row(
-                net, to_frame(session.to_row, points.xyz), points.rgb, cfg.infer, bandwidth, *shape
-            )
+            xyz = to_frame(session.to_row, points.xyz)
+            pred = segment_scan(net, cfg, xyz, points.rgb, bandwidth, shape, plan)
             for e in (evaluator, pooled):
                 e.add(points.instance, pred.instance)
             segments += len(np.unique(pred.instance[pred.instance > 0]))

@@ -30,10 +30,16 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from checkpoint import ROOT, add_shape_arguments, config_and_checkpoint, shape_rules
+from checkpoint import (
+    ROOT,
+    add_shape_arguments,
+    config_and_checkpoint,
+    segment_scan,
+    self_training,
+    shape_rules,
+)
 
 from fruitpipe.metrics.panoptic import PanopticEvaluator
-from fruitpipe.segment.infer import segment_row
 
 PARTS = ("gutter", "stem", "leaf", "calyx", "fruit")
 SITE_SCANNER = ("step", "distance", "height", "noise")  # shared by a site's scans; tripod places are not
@@ -272,12 +278,13 @@ def main() -> None:
     fixed = {} if args.leaf_rise is None else {"leaf_rise": args.leaf_rise}
     config, net, cfg, bandwidth = config_and_checkpoint(parser, args.model)
     min_points = config["segment"]["evaluate"]["min_points"]
-    shape = shape_rules(parser, args, config)
+    shape, plan = shape_rules(parser, args, config), self_training(parser, args, config)
     print(
         f"model {args.model}: {cfg.infer.turns} turn(s), {cfg.infer.shifts} grid(s),"
         f" bandwidth {bandwidth:g} ({cfg.infer.bandwidth_unit}),"
         f" segments under thickness {shape[0]:g} left out, pieces within residual {shape[1]:g} joined,"
-        f" segments of mean fruit probability under {shape[2]:g} left out"
+        f" segments of mean fruit probability under {shape[2]:g} left out,"
+        f" {plan.epochs} epochs of self-training on each scan"
     )
     print("seed  points  fruit  segments   PQ    SQ    RQ   seconds  leaf / stem points called fruit")
     pooled = PanopticEvaluator(min_points=min_points)
@@ -286,7 +293,7 @@ def main() -> None:
         surfaces, _ = plant_row(args.row_length, rng, **fixed)
         row = scan(surfaces, args.row_length, rng)
         start = time.perf_counter()
-        pred = segment_row(net, row.xyz, row.rgb, cfg.infer, bandwidth, *shape)
+        pred = segment_scan(net, cfg, row.xyz, row.rgb, bandwidth, shape, plan)
         seconds = time.perf_counter() - start
         evaluator = PanopticEvaluator(min_points=min_points)
         for e in (evaluator, pooled):

@@ -25,7 +25,7 @@ import argparse
 import dataclasses
 
 import numpy as np
-from checkpoint import ROOT, config_and_checkpoint, config_shape
+from checkpoint import ROOT, config_and_checkpoint, config_self_training, config_shape
 from family_finetune import fruit_pq, trained, training_settings
 from foreign_row import SITE_SCANNER, plant_row, row_draws, scan, scanner_draws
 
@@ -66,7 +66,7 @@ def main() -> None:
     config, shipped, shipped_cfg, bandwidth = config_and_checkpoint(parser, args.model)
     configure_torch(args.threads)
     min_points = config["segment"]["evaluate"]["min_points"]
-    shape = config_shape(config)
+    shape, plan = config_shape(config), config_self_training(config)
     scratch_cfg, tune_cfg = training_settings(config)
     given = {"epochs": args.epochs, "lr": args.lr, "val_every": args.val_every}
     train_cfg = dataclasses.replace(tune_cfg.train, **{k: v for k, v in given.items() if v is not None})
@@ -81,12 +81,12 @@ def main() -> None:
         train, val, scored = tables[:1], tables[1:2], tables[2:]
         fruit = sum(int((np.unique(t.instance[t.instance > 0], return_counts=True)[1] >= min_points).sum())
                     for t in scored)  # fmt: skip
-        row = [fruit_pq(shipped, shipped_cfg, bandwidth, scored, min_points, shape)]
+        row = [fruit_pq(shipped, shipped_cfg, bandwidth, scored, min_points, shape, plan)]
         tuned = train_segmenter(train, val, tune_cfg, min_points, init=start, init_bandwidth=bandwidth)
         fresh = train_segmenter(train, val, scratch_cfg, min_points)
         kept = better_on_val(tuned, fresh)
         for r in (tuned, fresh, kept):
-            row.append(fruit_pq(trained(r, r.config), r.config, r.bandwidth, scored, min_points, shape))
+            row.append(fruit_pq(trained(r, r.config), r.config, r.bandwidth, scored, min_points, shape, plan))
         line = f"{site:4d}  {fruit:12d}  {row[0]:7.1f}  {row[1]:8.1f} ({tuned.epoch:2d}, "
         line += f"{kept_val_pq(tuned):4.1f})  {row[2]:7.1f} ({kept_val_pq(fresh):4.1f})  {row[3]:11.1f}"
         print(line, flush=True)

@@ -35,7 +35,7 @@ rule segment_train:
 
 
 rule segment_infer:
-    """Segment a whole row in stitched tiles with the trained network."""
+    """Segment a whole row in stitched tiles with the trained network (self-trained on the scan)."""
     input:
         model=model_file("segmenter"),
         points="results/points/{session}.parquet",
@@ -53,6 +53,9 @@ rule segment_infer:
         min_thickness=config["segment"]["min_thickness"],
         max_piece_residual=config["segment"]["max_piece_residual"],
         min_confidence=config["segment"]["min_confidence"],
+        self_train_epochs=config["segment"]["self_train_epochs"],
+        self_train_lr=config["segment"]["self_train_lr"],
+        seed=config["seed"],
     threads: 2
     resources:
         mem_mb=4000,
@@ -61,7 +64,8 @@ rule segment_infer:
         "fruitpipe segment infer --model {input.model:q} --points {input.points:q}"
         " --settings {params.settings:q} --threads {threads} --name minkpanoptic"
         " --min-thickness {params.min_thickness} --max-piece-residual {params.max_piece_residual}"
-        " --min-confidence {params.min_confidence}"
+        " --min-confidence {params.min_confidence} --self-train-epochs {params.self_train_epochs}"
+        " --self-train-lr {params.self_train_lr} --seed {params.seed}"
         " --out-instances {output.instances:q} --out-fruits {output.fruits:q} 2> {log:q}"
 
 

@@ -204,6 +204,16 @@ def test_bad_inputs_give_one_line_and_no_output(rows, capsys):
             "--min-confidence must be in [0, 1), got 1.0",
         ),
         (
+            ["segment", "infer", "--model", str(p["test"]), "--points", str(p["test"]), "--name", "x"]
+            + ["--self-train-epochs", "-1", "--out-instances", str(out), "--out-fruits", str(out)],
+            "--self-train-epochs / --self-train-lr: self-training epochs must be 0 or more, got -1",
+        ),
+        (
+            ["segment", "infer", "--model", str(p["test"]), "--points", str(p["test"]), "--name", "x"]
+            + ["--self-train-lr", "0", "--out-instances", str(out), "--out-fruits", str(out)],
+            "--self-train-epochs / --self-train-lr: self-training lr must be positive, got 0",
+        ),
+        (
             [
                 "segment",
                 "train",

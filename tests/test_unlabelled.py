@@ -181,20 +181,24 @@ def test_the_real_unlabelled_tomato_season_in_millimetres_goes_through(tmp_path)
 
 def test_segment_shape_rules_reach_inference_and_a_change_reruns_only_it(tiny_season, tmp_path):
     """config segment.min_thickness (leaf blades out), segment.max_piece_residual (pieces of one
-    fruit joined) and segment.min_confidence (unsure segments out) are segment_infer's
-    (docs/segmentation.md)."""
+    fruit joined), segment.min_confidence (unsure segments out) and segment.self_train_epochs /
+    self_train_lr (the scan's self-training) are segment_infer's (docs/segmentation.md)."""
     sheet = write_sheet(tmp_path / "sheet.tsv", tiny_season)
     session = read_sheet(sheet).session.iloc[0]
     target = f"results/instances/minkpanoptic/{session}.parquet"
     shape = {"preset": "cpu", "min_thickness": 0.2, "max_piece_residual": 0.1, "min_confidence": 0.6}
+    shape |= {"self_train_epochs": 1, "self_train_lr": 0.001}
     write_config(tmp_path, sheet, **{**AUTO, "segment": shape})
     command = run_snakemake(tmp_path, "--dry-run", "--printshellcmds", target).stdout
     assert "--min-thickness 0.2 --max-piece-residual 0.1 --min-confidence 0.6 " in command
+    assert "--self-train-epochs 1 --self-train-lr 0.001 --seed 0 " in command
     run_snakemake(tmp_path, target)
     log = (tmp_path / "results" / "logs" / "segment_infer" / f"{session}.log").read_text()
     assert "segments thinner than 0.2 left out as leaf blades" in log
     assert "joins of pieces on one sphere (residual 0.1)" in log
     assert "segments of mean fruit probability under 0.6 left out" in log
-    for change in ({"min_thickness": 0.0}, {"max_piece_residual": 0.0}, {"min_confidence": 0.0}):
+    assert "self-training for 1 epochs on the scan's own segments done" in log
+    changes = [{"min_thickness": 0.0}, {"max_piece_residual": 0.0}, {"min_confidence": 0.0}]
+    for change in changes + [{"self_train_epochs": 0}, {"self_train_lr": 0.002}]:
         write_config(tmp_path, sheet, **{**AUTO, "segment": {**shape, **change}})
         assert planned_jobs(tmp_path, target) == {"segment_infer": 1}

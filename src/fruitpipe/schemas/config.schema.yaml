@@ -500,6 +500,23 @@ properties:
         minimum: 0
         exclusiveMaximum: 1
         default: 0.8
+      self_train_epochs:
+        description: >-
+          Then the learned segmenter is fine-tuned for this many epochs of the preset's length on
+          each scan, labelled by its own segments once the rules above have run (fruit-or-not
+          only, the offset loss off), and the scan is segmented again (segment/selftrain.py). It
+          learns the scan's leaves, light and scanner, which no pretraining row showed it. Each
+          scan on its own, so a new week changes no other. 0 (the default) segments once; 4 is a
+          fine-tuning's length.
+        type: integer
+        minimum: 0
+        default: 0
+      self_train_lr:
+        description: >-
+          lr0 of the self-training; the preset's train block gives its other knobs.
+        type: number
+        exclusiveMinimum: 0
+        default: 0.0005
       presets:
         description: >
           Named presets, name -> preset; a preset may give only what differs from the defaults

@@ -7,7 +7,10 @@ background: they are leaf blades (config ``segment.min_thickness``, :mod:`fruitp
 ``--max-piece-residual`` then joins touching segments that lie on one sphere: pieces of one fruit
 (config ``segment.max_piece_residual``, :mod:`fruitpipe.segment.pieces`). ``--min-confidence``
 last makes segments whose mean fruit probability is under it background: the network is unsure
-of them (config ``segment.min_confidence``, :mod:`fruitpipe.segment.unsure`).
+of them (config ``segment.min_confidence``, :mod:`fruitpipe.segment.unsure`). With
+``--self-train-epochs`` above 0 the network is then fine-tuned on this scan, labelled by those
+segments, and the scan segmented again (config ``segment.self_train``,
+:mod:`fruitpipe.segment.selftrain`); the preset's ``train`` block gives the other knobs.
 """
 
 from __future__ import annotations
@@ -44,6 +47,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="segments whose points' mean fruit probability is under this are not fruit "
         "(default: segment.unsure.DEFAULT_MIN_CONFIDENCE; 0 keeps every segment)",
     )
+    parser.add_argument(
+        "--self-train-epochs",
+        type=int,
+        help="epochs of fine-tuning on the scan's own segments before segmenting it again "
+        "(default: segment.selftrain.DEFAULT_EPOCHS; 0 segments once)",
+    )
+    parser.add_argument(
+        "--self-train-lr",
+        type=float,
+        help="lr0 of that fine-tuning (default: segment.selftrain.DEFAULT_LR)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the self-training (default 0)")
     add_prediction_outputs(parser)
 
 
@@ -51,10 +66,18 @@ def run(args: argparse.Namespace) -> int:
     from fruitpipe.errors import FruitpipeError
     from fruitpipe.io.points import read_points
     from fruitpipe.log import log, timed
-    from fruitpipe.segment.infer import segment_row
+    from fruitpipe.segment.infer import RowPrediction, segment_row
+    from fruitpipe.segment.model import PanopticNet
     from fruitpipe.segment.pieces import DEFAULT_MAX_RESIDUAL
     from fruitpipe.segment.predictions import write_predictions
-    from fruitpipe.segment.settings import select_preset, settings_infer
+    from fruitpipe.segment.selftrain import (
+        DEFAULT_EPOCHS,
+        DEFAULT_LR,
+        SelfTraining,
+        segment_self_trained,
+        self_train_config,
+    )
+    from fruitpipe.segment.settings import segment_config, select_preset, settings_infer
     from fruitpipe.segment.shape import DEFAULT_MIN_THICKNESS
     from fruitpipe.segment.train import check_fits, load_checkpoint
     from fruitpipe.segment.unsure import DEFAULT_MIN_CONFIDENCE
@@ -72,14 +95,26 @@ def run(args: argparse.Namespace) -> int:
     for option, value in options:
         if not 0 <= value < 1:
             raise FruitpipeError(f"{option} must be in [0, 1), got {value}")
+    epochs = DEFAULT_EPOCHS if args.self_train_epochs is None else args.self_train_epochs
+    lr = DEFAULT_LR if args.self_train_lr is None else args.self_train_lr
+    try:
+        plan = SelfTraining(epochs, lr, args.seed)
+    except ValueError as exc:
+        raise FruitpipeError(f"--self-train-epochs / --self-train-lr: {exc}") from exc
     configure_torch(args.threads)
     net, cfg, bandwidth = load_checkpoint(args.model)
     name, preset = select_preset(read_settings(args.settings, "segment infer")["segment"])
     check_fits(args.model, cfg, preset["model"], f"segment.presets.{name}.model")
     infer = settings_infer(cfg.infer, preset)
+    train_cfg = self_train_config(cfg, segment_config(preset, f"segment.presets.{name}").train, plan)
     points = read_points(args.points)
+
+    def segment(network: PanopticNet) -> RowPrediction:
+        return segment_row(network, points.xyz, points.rgb, infer, bandwidth, thickness, residual, unsure)
+
     with timed(f"segmenting {len(points)} points"):
-        pred = segment_row(net, points.xyz, points.rgb, infer, bandwidth, thickness, residual, unsure)
+        first, adapted = segment_self_trained(segment, net, train_cfg, points.xyz, points.rgb, bandwidth)
+    pred = first if adapted is None else adapted
     log.info(
         "network %.2f s, clustering %.2f s, bandwidth %.4g m; %d segments thinner than %g left out"
         " as leaf blades, %d joins of pieces on one sphere (residual %g), %d segments of mean fruit"
@@ -97,6 +132,8 @@ def run(args: argparse.Namespace) -> int:
             "min_thickness": str(thickness),
             "max_piece_residual": str(residual),
             "min_confidence": str(unsure),
+            "self_train_epochs": str(epochs if adapted is not None else 0),
+            "self_train_lr": f"{lr:g}",
         },
     )
     return 0
