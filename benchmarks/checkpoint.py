@@ -97,14 +97,16 @@ def shape_rules(
     return tuple(d if v is None else v for d, v in zip(config_shape(config), given.values()))
 
 
-def self_training(
+def scan_rules(
     parser: argparse.ArgumentParser, args: argparse.Namespace, config: dict[str, Any]
-) -> SelfTraining:
-    """``--self-train-epochs``, else the config's self-training; a negative one is the parser's error."""
+) -> tuple[tuple[float, float, float], SelfTraining]:
+    """``(shape_rules(...), self-training)``: what ``fruitpipe segment infer`` does after
+    clustering, from the options of :func:`add_shape_arguments`, else the config."""
     try:
-        return config_self_training(config, args.self_train_epochs)
+        plan = config_self_training(config, args.self_train_epochs)
     except ValueError as exc:
         parser.error(f"--self-train-epochs: {exc}")
+    return shape_rules(parser, args, config), plan
 
 
 def config_and_checkpoint(

@@ -17,14 +17,7 @@ import argparse
 import dataclasses
 
 import numpy as np
-from checkpoint import (
-    ROOT,
-    add_shape_arguments,
-    config_and_checkpoint,
-    segment_scan,
-    self_training,
-    shape_rules,
-)
+from checkpoint import ROOT, add_shape_arguments, config_and_checkpoint, scan_rules, segment_scan
 
 from fruitpipe.metrics.panoptic import PanopticEvaluator
 from fruitpipe.synth import role_seeds
@@ -44,7 +37,7 @@ def main() -> None:
         parser.error("--seasons must be at least 1 and --sessions at least 3")
     config, net, cfg, bandwidth = config_and_checkpoint(parser, args.model)
     min_points = config["segment"]["evaluate"]["min_points"]
-    shape, plan = shape_rules(parser, args, config), self_training(parser, args, config)
+    shape, plan = scan_rules(parser, args, config)
     pooled, scores = PanopticEvaluator(min_points=min_points), []
     print("season  fruit PQ  segments")
     for seed in role_seeds("test", args.seasons):

@@ -30,14 +30,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from checkpoint import (
-    ROOT,
-    add_shape_arguments,
-    config_and_checkpoint,
-    segment_scan,
-    self_training,
-    shape_rules,
-)
+from checkpoint import ROOT, add_shape_arguments, config_and_checkpoint, scan_rules, segment_scan
 
 from fruitpipe.metrics.panoptic import PanopticEvaluator
 
@@ -278,7 +271,7 @@ def main() -> None:
     fixed = {} if args.leaf_rise is None else {"leaf_rise": args.leaf_rise}
     config, net, cfg, bandwidth = config_and_checkpoint(parser, args.model)
     min_points = config["segment"]["evaluate"]["min_points"]
-    shape, plan = shape_rules(parser, args, config), self_training(parser, args, config)
+    shape, plan = scan_rules(parser, args, config)
     print(
         f"model {args.model}: {cfg.infer.turns} turn(s), {cfg.infer.shifts} grid(s),"
         f" bandwidth {bandwidth:g} ({cfg.infer.bandwidth_unit}),"

@@ -1,19 +1,18 @@
 """Self-training: the segmenter adapted to one scan by its own segments, without labels.
 
 A network trained on generated rows calls bits of leaves, stems and calyces of another row
-fruit. The rules after clustering find many of them on the scan at hand (leaf blades, segments
-the network is unsure of), but only where a whole segment is wrong; the network still gives
-those places a fruit probability that makes a neighbouring fruit's segment ragged or a new
-segment at another view. Fine-tuning it for a few steps on the scan itself, labelled by its
-own segments once the rules have run (what they left out is background), teaches it the scan's
-leaves, light and scanner, which no generated row showed it. Only the fruit-or-not heads learn
-(the offset loss is off): the segments' centres are the clustering's, merges included, and
-teaching the offsets to point at a merge's middle would make it for good.
+fruit. The rules after clustering catch a segment only when the whole of it is wrong, and only
+at a threshold chosen on the pretraining family. Fine-tuning the network for a few steps on
+the scan itself, labelled by its own segments once the rules have run (what they left out is
+background), lets it learn the scan's leaves, light and scanner, which no generated row showed
+it; its normalisation statistics follow the scan too. The fruit-or-not losses train, the offset
+loss is off: the segments' centres are the clustering's, merges included, and teaching the
+offsets to point at a merge's middle would make it for good.
 
 Each scan is adapted on its own, so a new week changes no other week's segments. The network
 starts from the model given, and the kept weights are the preset's moving average of the steps'
-(``train.ema_decay``), which stays near the start. The segments are then clustered again at
-the model's bandwidth.
+(``train.ema_decay``), which stays near the start. The scan is then segmented again at the
+model's bandwidth, with the same rules.
 """
 
 from __future__ import annotations
