@@ -17,6 +17,7 @@ from fruitpipe.cli import main
 from fruitpipe.errors import FruitpipeError
 from fruitpipe.growth.tracks import GapRule
 from fruitpipe.matcher import settings as matcher_settings
+from fruitpipe.overrides import typed_overrides
 from fruitpipe.segment.settings import ClassicalConfig, SegmentConfig
 from fruitpipe.settings import build, read_settings, resolve, section_defaults
 
@@ -164,3 +165,32 @@ def test_an_installed_package_carries_the_schema(tmp_path):
     (wheel,) = tmp_path.glob("fruitpipe-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     assert {"fruitpipe/schemas/config.schema.yaml", "fruitpipe/schemas/sessions.schema.yaml"} <= set(names)
+
+
+def test_nested_config_overrides_take_the_base_configs_types() -> None:
+    """Snakemake hands nested ``--config`` values over as strings; numbers and booleans of the
+    base config are read back as such, everything else is left for the schema to judge."""
+    base = {
+        "seed": 0,
+        "sessions": "config/sessions.tsv",
+        "segment": {"self_train_epochs": 0, "self_train_lr": 0.0005, "preset": "cpu", "flip": False},
+        "levels": [0.05, 0.1],
+    }
+    config = {
+        "seed": 1,
+        "sessions": "row7/sessions.tsv",
+        "segment": {"self_train_epochs": "4", "self_train_lr": "1e-3", "preset": "cpu", "flip": "true"},
+        "levels": ["0.2", "0.3"],
+        "unknown": "3",
+    }
+    typed_overrides(config, base)
+    assert config == {
+        "seed": 1,
+        "sessions": "row7/sessions.tsv",
+        "segment": {"self_train_epochs": 4, "self_train_lr": 0.001, "preset": "cpu", "flip": True},
+        "levels": [0.2, 0.3],
+        "unknown": "3",
+    }
+    wrong = {"segment": {"self_train_epochs": "four", "flip": "maybe"}}
+    typed_overrides(wrong, base)
+    assert wrong == {"segment": {"self_train_epochs": "four", "flip": "maybe"}}
