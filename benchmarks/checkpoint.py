@@ -35,6 +35,28 @@ def config_self_training(config: dict[str, Any], epochs: int | None = None) -> S
                         config["seed"])  # fmt: skip
 
 
+def segment_passes(
+    net: Any,
+    cfg: SegmentConfig,
+    xyz: Any,
+    rgb: Any,
+    bandwidth: float,
+    shape: tuple[float, float, float],
+    plan: SelfTraining,
+) -> tuple[RowPrediction, RowPrediction | None]:
+    """``(first, adapted)``: one scan segmented as ``fruitpipe segment infer`` does, with the
+    rules ``shape`` after clustering, and (None when ``plan`` has no epochs) segmented again once
+    self-trained on those segments by ``plan`` (the checkpoint's train block gives the other knobs)."""
+    return segment_self_trained(
+        lambda network: segment_row(network, xyz, rgb, cfg.infer, bandwidth, *shape),
+        net,
+        self_train_config(cfg, cfg.train, plan),
+        xyz,
+        rgb,
+        bandwidth,
+    )
+
+
 def segment_scan(
     net: Any,
     cfg: SegmentConfig,
@@ -44,17 +66,8 @@ def segment_scan(
     shape: tuple[float, float, float],
     plan: SelfTraining,
 ) -> RowPrediction:
-    """One scan segmented as ``fruitpipe segment infer`` does: the rules ``shape`` after
-    clustering, then self-trained on its own segments by ``plan`` (the checkpoint's train block
-    gives the other knobs) and segmented again."""
-    first, adapted = segment_self_trained(
-        lambda network: segment_row(network, xyz, rgb, cfg.infer, bandwidth, *shape),
-        net,
-        self_train_config(cfg, cfg.train, plan),
-        xyz,
-        rgb,
-        bandwidth,
-    )
+    """The segments ``fruitpipe segment infer`` writes: the self-trained pass when there is one."""
+    first, adapted = segment_passes(net, cfg, xyz, rgb, bandwidth, shape, plan)
     return first if adapted is None else adapted
 
 

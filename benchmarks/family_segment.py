@@ -1,14 +1,17 @@
 """The shipped segmenter on held-out family members, in memory: fruit PQ without the workflow.
 
 usage: python benchmarks/family_segment.py [--model models/segmenter.pt] [--seasons 6] [--sessions 5]
-                                           [--min-thickness T] [--max-piece-residual R]
-                                           [--min-confidence C]
+                                           [--role test|tune] [--min-thickness T]
+                                           [--max-piece-residual R] [--min-confidence C]
+                                           [--self-train-epochs E]
 
-Each of the first K ``test`` members (docs/synth.md) is generated at the pretraining's size and
-its weeks 3 onwards are segmented on the generated points put in the row frame by their true pose
-(no registration, no files), so that two checkpoints can be compared on the same scans in
-minutes. Prints per season the fruit PQ over the scored weeks and the predicted segments, then
-the mean over seasons and the pooled PQ. ``benchmarks/reid_family.py`` scores the whole workflow.
+Each of the first K ``test`` members (docs/synth.md; ``--role tune``: the members the settings are
+chosen on) is generated at the pretraining's size and its weeks 3 onwards are segmented on the
+generated points put in the row frame by their true pose (no registration, no files), so that
+two checkpoints can be compared on the same scans in minutes. Prints per season the fruit PQ
+over the scored weeks and the predicted segments, then the mean over seasons and the pooled PQ;
+with self-training, the PQ of the first pass beside it, per scan too.
+``benchmarks/reid_family.py`` scores the whole workflow.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import argparse
 import dataclasses
 
 import numpy as np
-from checkpoint import ROOT, add_shape_arguments, config_and_checkpoint, scan_rules, segment_scan
+from checkpoint import ROOT, add_shape_arguments, config_and_checkpoint, scan_rules, segment_passes
 
 from fruitpipe.metrics.panoptic import PanopticEvaluator
 from fruitpipe.synth import role_seeds
@@ -31,6 +34,7 @@ def main() -> None:
     parser.add_argument("--model", default=str(ROOT / "models" / "segmenter.pt"))
     parser.add_argument("--seasons", type=int, default=6)
     parser.add_argument("--sessions", type=int, default=5, help="weeks per season (at least 3)")
+    parser.add_argument("--role", choices=("test", "tune"), default="test", help="which members")
     add_shape_arguments(parser)
     args = parser.parse_args()
     if args.seasons < 1 or args.sessions < 3:
@@ -38,22 +42,40 @@ def main() -> None:
     config, net, cfg, bandwidth = config_and_checkpoint(parser, args.model)
     min_points = config["segment"]["evaluate"]["min_points"]
     shape, plan = scan_rules(parser, args, config)
-    pooled, scores = PanopticEvaluator(min_points=min_points), []
-    print("season  fruit PQ  segments")
-    for seed in role_seeds("test", args.seasons):
-        params, season_seed = member_params(str(seed), "test", config["pretrain"]["preset"])
+    passes = ("first", "final")
+    pooled = {p: PanopticEvaluator(min_points=min_points) for p in passes}
+    scores = {p: [] for p in passes}
+    print("season  fruit PQ  segments  (first pass PQ)")
+    for seed in role_seeds(args.role, args.seasons):
+        params, season_seed = member_params(str(seed), args.role, config["pretrain"]["preset"])
         params = dataclasses.replace(params, **config["pretrain"]["overrides"], n_sessions=args.sessions)
-        evaluator, segments = PanopticEvaluator(min_points=min_points), 0
-        for session in generate_season(params, season_seed).sessions[2:]:
+        evaluators, segments = {p: PanopticEvaluator(min_points=min_points) for p in passes}, 0
+        for week, session in enumerate(generate_season(params, season_seed).sessions[2:], start=3):
             points = session.points()
             xyz = to_frame(session.to_row, points.xyz)
-            pred = segment_scan(net, cfg, xyz, points.rgb, bandwidth, shape, plan)
-            for e in (evaluator, pooled):
-                e.add(points.instance, pred.instance)
-            segments += len(np.unique(pred.instance[pred.instance > 0]))
-        scores.append(100 * evaluator.scores()["fruit"].pq)
-        print(f"{seed}  {scores[-1]:8.1f}  {segments:8d}", flush=True)
-    print(f"mean {np.mean(scores):.1f}, pooled {100 * pooled.scores()['fruit'].pq:.1f}")
+            first, adapted = segment_passes(net, cfg, xyz, points.rgb, bandwidth, shape, plan)
+            final = first if adapted is None else adapted
+            for name, pred in zip(passes, (first, final)):
+                for e in (evaluators[name], pooled[name]):
+                    e.add(points.instance, pred.instance)
+            segments += len(np.unique(final.instance[final.instance > 0]))
+            if adapted is not None:
+                once, again = (fruit_pq(points.instance, p.instance, min_points) for p in (first, adapted))
+                print(f"  week{week}: {again:.1f} ({once:.1f})", flush=True)
+        for name in passes:
+            scores[name].append(100 * evaluators[name].scores()["fruit"].pq)
+        print(f"{seed}  {scores['final'][-1]:8.1f}  {segments:8d}  ({scores['first'][-1]:.1f})", flush=True)
+    summary = {p: (np.mean(scores[p]), 100 * pooled[p].scores()["fruit"].pq) for p in passes}
+    print("mean {:.1f}, pooled {:.1f}".format(*summary["final"]))
+    if plan.epochs:
+        print("first pass: mean {:.1f}, pooled {:.1f}".format(*summary["first"]))
+
+
+def fruit_pq(truth: np.ndarray, predicted: np.ndarray, min_points: int) -> float:
+    """Fruit PQ (percent) of one scan."""
+    evaluator = PanopticEvaluator(min_points=min_points)
+    evaluator.add(truth, predicted)
+    return 100 * evaluator.scores()["fruit"].pq
 
 
 if __name__ == "__main__":
