@@ -57,17 +57,10 @@ def segment_passes(
     )
 
 
-def segment_scan(
-    net: Any,
-    cfg: SegmentConfig,
-    xyz: Any,
-    rgb: Any,
-    bandwidth: float,
-    shape: tuple[float, float, float],
-    plan: SelfTraining,
-) -> RowPrediction:
-    """The segments ``fruitpipe segment infer`` writes: the self-trained pass when there is one."""
-    first, adapted = segment_passes(net, cfg, xyz, rgb, bandwidth, shape, plan)
+def written(passes: tuple[RowPrediction, RowPrediction | None]) -> RowPrediction:
+    """The segments ``fruitpipe segment infer`` writes of ``segment_passes``: the self-trained
+    pass when there is one."""
+    first, adapted = passes
     return first if adapted is None else adapted
 
 

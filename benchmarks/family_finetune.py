@@ -22,7 +22,14 @@ import argparse
 import dataclasses
 
 import numpy as np
-from checkpoint import ROOT, config_and_checkpoint, config_self_training, config_shape, segment_scan
+from checkpoint import (
+    ROOT,
+    config_and_checkpoint,
+    config_self_training,
+    config_shape,
+    segment_passes,
+    written,
+)
 from foreign_season import season_weeks
 
 from fruitpipe.io.points import PointTable
@@ -64,7 +71,7 @@ def fruit_pq(
     ``fruitpipe segment infer`` does."""
     evaluator = PanopticEvaluator(min_points=min_points)
     for table in tables:
-        pred = segment_scan(net, cfg, table.xyz, table.rgb, bandwidth, shape, plan)
+        pred = written(segment_passes(net, cfg, table.xyz, table.rgb, bandwidth, shape, plan))
         evaluator.add(table.instance, pred.instance)
     return 100 * evaluator.scores()["fruit"].pq
 

@@ -20,7 +20,7 @@ import argparse
 import dataclasses
 
 import numpy as np
-from checkpoint import ROOT, add_shape_arguments, config_and_checkpoint, scan_rules, segment_passes
+from checkpoint import ROOT, add_shape_arguments, config_and_checkpoint, scan_rules, segment_passes, written
 
 from fruitpipe.metrics.panoptic import PanopticEvaluator
 from fruitpipe.synth import role_seeds
@@ -54,7 +54,7 @@ def main() -> None:
             points = session.points()
             xyz = to_frame(session.to_row, points.xyz)
             first, adapted = segment_passes(net, cfg, xyz, points.rgb, bandwidth, shape, plan)
-            final = first if adapted is None else adapted
+            final = written((first, adapted))
             for name, pred in zip(passes, (first, final)):
                 for e in (evaluators[name], pooled[name]):
                     e.add(points.instance, pred.instance)

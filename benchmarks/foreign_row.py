@@ -30,7 +30,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from checkpoint import ROOT, add_shape_arguments, config_and_checkpoint, scan_rules, segment_scan
+from checkpoint import ROOT, add_shape_arguments, config_and_checkpoint, scan_rules, segment_passes, written
 
 from fruitpipe.metrics.panoptic import PanopticEvaluator
 
@@ -286,7 +286,7 @@ def main() -> None:
         surfaces, _ = plant_row(args.row_length, rng, **fixed)
         row = scan(surfaces, args.row_length, rng)
         start = time.perf_counter()
-        pred = segment_scan(net, cfg, row.xyz, row.rgb, bandwidth, shape, plan)
+        pred = written(segment_passes(net, cfg, row.xyz, row.rgb, bandwidth, shape, plan))
         seconds = time.perf_counter() - start
         evaluator = PanopticEvaluator(min_points=min_points)
         for e in (evaluator, pooled):
