@@ -12,8 +12,6 @@ import shutil
 import sys
 from pathlib import Path
 
-import yaml
-
 from snakemake.exceptions import WorkflowError
 from snakemake.utils import min_version, validate
 
@@ -31,16 +29,15 @@ elif shutil.which("fruitpipe") is None:
         " or put the environment on PATH first (source .venv/bin/activate)"
     )
 
+
 from fruitpipe.overrides import typed_overrides  # once fruitpipe is known to be installed
 
-BASE_CONFIG = Path(workflow.snakefile).parent / "config" / "config.yaml"
 
-
-configfile: BASE_CONFIG
+configfile: Path(workflow.snakefile).parent / "config" / "config.yaml"
 
 
 # Nested --config values arrive as strings (fruitpipe/overrides.py).
-typed_overrides(config, yaml.safe_load(BASE_CONFIG.read_text(encoding="utf-8")))
+typed_overrides(config)
 validate(config, "src/fruitpipe/schemas/config.schema.yaml")
 
 

@@ -45,7 +45,7 @@ def main() -> None:
     passes = ("first", "final")
     pooled = {p: PanopticEvaluator(min_points=min_points) for p in passes}
     scores = {p: [] for p in passes}
-    print("season  fruit PQ  segments  (first pass PQ)")
+    print("season  fruit PQ  segments" + "  (first pass PQ)" * bool(plan.epochs))
     for seed in role_seeds(args.role, args.seasons):
         params, season_seed = member_params(str(seed), args.role, config["pretrain"]["preset"])
         params = dataclasses.replace(params, **config["pretrain"]["overrides"], n_sessions=args.sessions)
@@ -64,7 +64,8 @@ def main() -> None:
                 print(f"  week{week}: {again:.1f} ({once:.1f})", flush=True)
         for name in passes:
             scores[name].append(100 * evaluators[name].scores()["fruit"].pq)
-        print(f"{seed}  {scores['final'][-1]:8.1f}  {segments:8d}  ({scores['first'][-1]:.1f})", flush=True)
+        first_pass = f"  ({scores['first'][-1]:.1f})" if plan.epochs else ""
+        print(f"{seed}  {scores['final'][-1]:8.1f}  {segments:8d}{first_pass}", flush=True)
     summary = {p: (np.mean(scores[p]), 100 * pooled[p].scores()["fruit"].pq) for p in passes}
     print("mean {:.1f}, pooled {:.1f}".format(*summary["final"]))
     if plan.epochs:

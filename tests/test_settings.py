@@ -167,30 +167,41 @@ def test_an_installed_package_carries_the_schema(tmp_path):
     assert {"fruitpipe/schemas/config.schema.yaml", "fruitpipe/schemas/sessions.schema.yaml"} <= set(names)
 
 
-def test_nested_config_overrides_take_the_base_configs_types() -> None:
-    """Snakemake hands nested ``--config`` values over as strings; numbers and booleans of the
-    base config are read back as such, everything else is left for the schema to judge."""
-    base = {
-        "seed": 0,
-        "sessions": "config/sessions.tsv",
-        "segment": {"self_train_epochs": 0, "self_train_lr": 0.0005, "preset": "cpu", "flip": False},
-        "levels": [0.05, 0.1],
-    }
+def test_nested_config_overrides_take_the_types_the_schema_allows() -> None:
+    """Snakemake hands nested ``--config`` values over as strings; where the config schema wants
+    a number or a boolean they are read as one, everything else is left for the schema to judge."""
     config = {
         "seed": 1,
         "sessions": "row7/sessions.tsv",
-        "segment": {"self_train_epochs": "4", "self_train_lr": "1e-3", "preset": "cpu", "flip": "true"},
-        "levels": ["0.2", "0.3"],
-        "unknown": "3",
+        "segment": {"self_train_epochs": "4", "self_train_lr": "1e-3", "presets": {"cpu": {}}},
+        "registration": {"voxel_size": "auto", "coarse_voxel_size": "0.02"},
+        "report": {"section_start": "0.5"},  # number or null, null by default
+        "synth": {"family_member": "300001"},  # a string is allowed: stays one
+        "reid_eval": {"levels": ["0.2", "0.3"]},
+        "pretrain": {"tied_pairs": "false"},
+        "unknown": {"depth": "3"},
     }
-    typed_overrides(config, base)
+    typed_overrides(config)
     assert config == {
         "seed": 1,
         "sessions": "row7/sessions.tsv",
-        "segment": {"self_train_epochs": 4, "self_train_lr": 0.001, "preset": "cpu", "flip": True},
-        "levels": [0.2, 0.3],
-        "unknown": "3",
+        "segment": {"self_train_epochs": 4, "self_train_lr": 0.001, "presets": {"cpu": {}}},
+        "registration": {"voxel_size": "auto", "coarse_voxel_size": 0.02},
+        "report": {"section_start": 0.5},
+        "synth": {"family_member": "300001"},
+        "reid_eval": {"levels": [0.2, 0.3]},
+        "pretrain": {"tied_pairs": False},
+        "unknown": {"depth": "3"},
     }
-    wrong = {"segment": {"self_train_epochs": "four", "flip": "maybe"}}
-    typed_overrides(wrong, base)
-    assert wrong == {"segment": {"self_train_epochs": "four", "flip": "maybe"}}
+    wrong = {
+        "segment": {"self_train_epochs": "four", "self_train_lr": "fast"},
+        "pretrain": {"tied_pairs": "maybe"},
+    }
+    typed_overrides(wrong)
+    assert wrong == {
+        "segment": {"self_train_epochs": "four", "self_train_lr": "fast"},
+        "pretrain": {"tied_pairs": "maybe"},
+    }
+    preset = {"segment": {"presets": {"fast": {"train": {"epochs": "2"}}}}}  # through $ref
+    typed_overrides(preset)
+    assert preset["segment"]["presets"]["fast"]["train"]["epochs"] == 2
