@@ -3,6 +3,7 @@
 usage: python benchmarks/foreign_season.py [--seasons 4] [--weeks 5] [--row-length 1.0]
                                            [--first-season 0] [--modes pretrained finetune train]
                                            [--workdir results/foreign_season] [--cores 2]
+                                           [--self-train-epochs N]
 
 ``reid_family.py`` scores held-out members of the family the shipped models learned on; a
 user's row comes from no such family. This script grows the rows of ``foreign_row.py`` over
@@ -52,7 +53,7 @@ from foreign_row import (
     stem,
 )
 from plyfile import PlyData, PlyElement
-from reid_family import ROOT, score_seasons
+from reid_family import ROOT, add_self_training, score_seasons
 
 PEDICEL = np.array([0.35, 0.5, 0.2])
 
@@ -232,6 +233,7 @@ def main() -> None:
                         default=["pretrained", "finetune"])  # fmt: skip
     parser.add_argument("--workdir", type=Path, default=ROOT / "results" / "foreign_season")
     parser.add_argument("--cores", type=int, default=2)
+    add_self_training(parser)
     args = parser.parse_args()
     if args.seasons < 1 or args.weeks < 3 or args.row_length <= 0:
         parser.error("--seasons must be at least 1, --weeks at least 3 and --row-length positive")
@@ -241,7 +243,7 @@ def main() -> None:
             folder = args.workdir / f"season-{season}"
             yield str(season), folder, write_season(season, args.weeks, args.row_length, folder / "scans")
 
-    score_seasons(seasons(), args.modes, args.cores, args.workdir)
+    score_seasons(seasons(), args.modes, args.cores, args.workdir, args.self_train_epochs)
 
 
 if __name__ == "__main__":

@@ -2,15 +2,16 @@
 
     python benchmarks/reid_family.py [--seasons 6] [--sessions 5] [--modes pretrained finetune train]
                                      [--preset demo] [--row-length M] [--workdir results/reid_family]
-                                     [--cores 2] [--role test|tune]
+                                     [--cores 2] [--role test|tune] [--self-train-epochs N]
     python benchmarks/reid_family.py --preset tiny --seasons 2 --modes train   # a quick run
 
 Each of the first K ``test`` members of the family of seasons (seeds that pre-training and
 tuning never saw; docs/synth.md) is generated at the pretraining's size (config ``pretrain``:
 its preset, here with ``--sessions`` weeks; ``--preset tiny``: a 0.4 m row; ``--row-length``: a
 longer row, so that more new fruit decide each season's F1n; ``--role tune``: the first K
-``tune`` members instead, to look into a change without the held-out seasons) and the workflow
-runs on it once per mode of config ``models`` (every stage alike):
+``tune`` members instead, to look into a change without the held-out seasons; ``--self-train-epochs``:
+every scan self-trained, config ``segment.self_train_epochs``) and the workflow runs on it once
+per mode of config ``models`` (every stage alike):
 
 - ``pretrained``: no label used for training (the sheet has no train/val role);
 - ``finetune``: labels on the first pair only (its train/val sessions), from the shipped models;
@@ -67,9 +68,10 @@ def write_season(
     )  # fmt: skip
 
 
-def run_mode(sheet: pd.DataFrame, mode: str, workdir: Path, cores: int) -> None:
+def run_mode(sheet: pd.DataFrame, mode: str, workdir: Path, cores: int, self_train_epochs: int = 0) -> None:
     """The workflow on the season with config ``models`` = ``mode`` for every stage (the default
-    segment preset, the shipped network's)."""
+    segment preset, the shipped network's), each scan self-trained for ``self_train_epochs``
+    epochs (config ``segment.self_train_epochs``; 0: the default, off)."""
     workdir.mkdir(parents=True, exist_ok=True)
     roles = ["test"] * len(sheet) if mode == "pretrained" else ["train", "val"] + ["test"] * (len(sheet) - 2)
     sheet.assign(role=roles).to_csv(workdir / "sessions.tsv", sep="\t", index=False)
@@ -78,6 +80,8 @@ def run_mode(sheet: pd.DataFrame, mode: str, workdir: Path, cores: int) -> None:
         "models": dict.fromkeys(["segmenter", "classical", "matcher", "nn"], mode),
         "reid_eval": {"methods": METHODS, "instances": INSTANCES},
     }
+    if self_train_epochs:
+        config["segment"] = {"self_train_epochs": self_train_epochs}
     (workdir / "config.yaml").write_text(yaml.safe_dump(config, sort_keys=False))
     env = dict(os.environ, PATH=f"{BIN_DIR}{os.pathsep}{os.environ.get('PATH', '')}")
     subprocess.run(
@@ -160,14 +164,14 @@ def print_table(title: str, table: pd.DataFrame) -> None:
 
 
 def score_seasons(seasons: Iterable[tuple[str, Path, pd.DataFrame]], modes: list[str], cores: int,
-                  workdir: Path) -> None:  # fmt: skip
+                  workdir: Path, self_train_epochs: int = 0) -> None:  # fmt: skip
     """Run every mode on each (name, folder, sheet) of ``seasons``, score the sessions after the
     first pair (the ones no mode learnt from) and report them all."""
     parts: dict[str, list[pd.DataFrame]] = {"seg": [], "reid": [], "tracks": []}
     for name, folder, sheet in seasons:
         scored = list(sheet.session[2:])
         for mode in modes:
-            run_mode(sheet, mode, folder / mode, cores)
+            run_mode(sheet, mode, folder / mode, cores, self_train_epochs)
             for key, rows in season_rows(folder / mode, scored, mode=mode, season=name).items():
                 parts[key].append(rows)
     report(parts, workdir)
@@ -193,6 +197,12 @@ def report(parts: dict[str, list[pd.DataFrame]], workdir: Path) -> None:
     print_table("HOTA / IDF1 (%) of each matcher's tracks", table[["mode", "season", *columns]])
 
 
+def add_self_training(parser: argparse.ArgumentParser) -> None:
+    """``--self-train-epochs``: each scan self-trained in the workflow (docs/segmentation.md)."""
+    parser.add_argument("--self-train-epochs", type=int, default=0,
+                        help="config segment.self_train_epochs of every run (default 0: off)")  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seasons", type=int, default=6, help="held-out test members (default 6)")
@@ -206,6 +216,7 @@ def main() -> None:
     parser.add_argument("--cores", type=int, default=2)
     parser.add_argument("--role", choices=("test", "tune"), default="test",
                         help="held-out test members, or tune members to look into a change")  # fmt: skip
+    add_self_training(parser)
     args = parser.parse_args()
     if args.sessions < 3:
         parser.error("--sessions: at least 3 (a labelled pair and one scored pair)")
@@ -220,7 +231,7 @@ def main() -> None:
                 write_season(seed, args.preset, args.sessions, season, args.row_length, args.role),
             )
 
-    score_seasons(seasons(), args.modes, args.cores, args.workdir)
+    score_seasons(seasons(), args.modes, args.cores, args.workdir, args.self_train_epochs)
 
 
 if __name__ == "__main__":
