@@ -29,10 +29,13 @@ def config_shape(config: dict[str, Any]) -> tuple[float, float, float]:
 
 
 def config_self_training(config: dict[str, Any], epochs: int | None = None) -> SelfTraining:
-    """The config's self-training on each scan (``epochs`` instead of its length when given)."""
+    """The config's self-training on each scan: ``epochs`` when given, else the config's length
+    only where ``segment.self_train`` is true; a benchmark's checkpoint is not the workflow's
+    model choice, so ``auto`` reads as off and the figures stay the first pass's."""
     section = config["segment"]
-    return SelfTraining(section["self_train_epochs"] if epochs is None else epochs, section["self_train_lr"],
-                        config["seed"])  # fmt: skip
+    if epochs is None:
+        epochs = section["self_train_epochs"] if section["self_train"] is True else 0
+    return SelfTraining(epochs, section["self_train_lr"], config["seed"])
 
 
 def segment_passes(

@@ -9,9 +9,9 @@ Each of the first K ``test`` members of the family of seasons (seeds that pre-tr
 tuning never saw; docs/synth.md) is generated at the pretraining's size (config ``pretrain``:
 its preset, here with ``--sessions`` weeks; ``--preset tiny``: a 0.4 m row; ``--row-length``: a
 longer row, so that more new fruit decide each season's F1n; ``--role tune``: the first K
-``tune`` members instead, to look into a change without the held-out seasons; ``--self-train-epochs``:
-every scan self-trained, config ``segment.self_train_epochs``) and the workflow runs on it once
-per mode of config ``models`` (every stage alike):
+``tune`` members instead, to look into a change without the held-out seasons;
+``--self-train-epochs``: every scan self-trained, config ``segment.self_train``; off by default in
+every mode) and the workflow runs on it once per mode of config ``models`` (every stage alike):
 
 - ``pretrained``: no label used for training (the sheet has no train/val role);
 - ``finetune``: labels on the first pair only (its train/val sessions), from the shipped models;
@@ -71,7 +71,7 @@ def write_season(
 def run_mode(sheet: pd.DataFrame, mode: str, workdir: Path, cores: int, self_train_epochs: int = 0) -> None:
     """The workflow on the season with config ``models`` = ``mode`` for every stage (the default
     segment preset, the shipped network's), each scan self-trained for ``self_train_epochs``
-    epochs (config ``segment.self_train_epochs``; 0: the default, off)."""
+    epochs (config ``segment.self_train``; 0: off in every mode, as the tables were measured)."""
     workdir.mkdir(parents=True, exist_ok=True)
     roles = ["test"] * len(sheet) if mode == "pretrained" else ["train", "val"] + ["test"] * (len(sheet) - 2)
     sheet.assign(role=roles).to_csv(workdir / "sessions.tsv", sep="\t", index=False)
@@ -80,8 +80,8 @@ def run_mode(sheet: pd.DataFrame, mode: str, workdir: Path, cores: int, self_tra
         "models": dict.fromkeys(["segmenter", "classical", "matcher", "nn"], mode),
         "reid_eval": {"methods": METHODS, "instances": INSTANCES},
     }
-    if self_train_epochs:
-        config["segment"] = {"self_train_epochs": self_train_epochs}
+    on = {"self_train": True, "self_train_epochs": self_train_epochs}
+    config["segment"] = on if self_train_epochs else {"self_train": False}
     (workdir / "config.yaml").write_text(yaml.safe_dump(config, sort_keys=False))
     env = dict(os.environ, PATH=f"{BIN_DIR}{os.pathsep}{os.environ.get('PATH', '')}")
     subprocess.run(
@@ -200,7 +200,8 @@ def report(parts: dict[str, list[pd.DataFrame]], workdir: Path) -> None:
 def add_self_training(parser: argparse.ArgumentParser) -> None:
     """``--self-train-epochs``: each scan self-trained in the workflow (docs/segmentation.md)."""
     parser.add_argument("--self-train-epochs", type=int, default=0,
-                        help="config segment.self_train_epochs of every run (default 0: off)")  # fmt: skip
+                        help="each scan self-trained for N epochs in every run (default 0: off;"
+                             " config segment.self_train)")  # fmt: skip
 
 
 def main() -> None:

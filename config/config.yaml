@@ -100,7 +100,8 @@ segment:
   min_thickness: 0.15       # segments flatter than this (smallest / largest spread) are leaf blades, not fruit (0 keeps all)
   max_piece_residual: 0.12  # touching segments on one sphere within this share of its radius are one fruit (0 joins none)
   min_confidence: 0.8       # segments whose points' mean fruit probability is under this are not fruit (0 keeps all)
-  self_train_epochs: 0      # >0: then fine-tune the segmenter on each scan's own segments and segment it again (0: once)
+  self_train: auto          # then fine-tune the segmenter on each scan's own segments and segment it again: auto = when it is the shipped one as it is (models.segmenter pretrained) | true | false
+  self_train_epochs: 4      # epochs of that fine-tuning (the preset's length each)
   self_train_lr: 0.0005     # lr0 of that fine-tuning (the preset's train block gives the other knobs)
   presets:
     cpu:

@@ -14,6 +14,15 @@ if SEGMENT["preset"] not in SEGMENT["presets"]:
                         f" (have: {', '.join(SEGMENT['presets'])})")
 
 
+def self_train_epochs():
+    """segment_infer's --self-train-epochs: config segment.self_train_epochs when segment.self_train
+    is on, or is auto and the segmenter is the shipped one as it is (models.segmenter resolved to
+    pretrained: no label of the row taught it anything); else 0, one pass."""
+    choice = SEGMENT["self_train"]
+    on = MODEL_CHOICE["segmenter"] == "pretrained" if choice == "auto" else choice
+    return SEGMENT["self_train_epochs"] if on else 0
+
+
 def segment_metric_files(wildcards):
     require_labels("results/segmentation_metrics.csv")
     return expand("results/metrics/segmentation/{session}.csv", session=SEGMENT_SCORED)

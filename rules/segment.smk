@@ -53,7 +53,7 @@ rule segment_infer:
         min_thickness=config["segment"]["min_thickness"],
         max_piece_residual=config["segment"]["max_piece_residual"],
         min_confidence=config["segment"]["min_confidence"],
-        self_train_epochs=config["segment"]["self_train_epochs"],
+        self_train_epochs=self_train_epochs(),
         self_train_lr=config["segment"]["self_train_lr"],
         seed=config["seed"],
     threads: 2

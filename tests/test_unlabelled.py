@@ -17,8 +17,10 @@ from conftest import REPO, planned_jobs, read_sheet, run_snakemake, write_config
 
 SHIPPED = REPO / "models"
 # The shipped models' network is the cpu preset's; `auto` picks them for an unlabelled sheet.
+# Each scan's self-training (on by default for such a sheet) is left out where a test runs the
+# workflow, to keep it short: test_a_scan_self_trains_... plans it, the shape-rule test runs it.
 AUTO = {
-    "segment": {"preset": "cpu"},
+    "segment": {"preset": "cpu", "self_train": False},
     "models": {"segmenter": "auto", "classical": "auto", "matcher": "auto", "nn": "auto"},
 }
 TRAINING_RULES = {"segment_train", "segment_baseline_tune", "train_matcher", "tune_nn"}
@@ -81,6 +83,27 @@ def test_an_unlabelled_sheet_runs_end_to_end_on_the_shipped_models(unlabelled):
     assert (results / "report" / "growth_tracks.png").is_file()
     assert not (results / "models").exists(), "nothing is trained on an unlabelled sheet"
     assert not (results / "reid_metrics.csv").exists() and not (results / "segmentation_metrics.csv").exists()
+
+
+def self_train_epochs(dry_run: str) -> set[str]:
+    """The ``--self-train-epochs`` of every ``fruitpipe segment infer`` command a dry run printed."""
+    commands = [shlex.split(line) for line in dry_run.splitlines() if "fruitpipe segment infer " in line]
+    return {words[words.index("--self-train-epochs") + 1] for words in commands}
+
+
+@pytest.mark.parametrize(("labelled", "self_train", "epochs"), [
+    (0, "auto", "4"), (0, False, "0"), (3, "auto", "0"),
+])  # fmt: skip
+def test_a_scan_self_trains_by_default_only_when_the_segmenter_is_the_shipped_one_as_it_is(
+    tiny_season, tmp_path, labelled, self_train, epochs
+):
+    """segment.self_train auto: the shipped segmenter (no labelled week) adapts to each scan; a
+    segmenter fine-tuned on the row's labelled pair segments once; false (or true) overrides auto."""
+    sessions = tuple(read_sheet(tiny_season / "sessions.tsv").session[:labelled])
+    segment = {"preset": "cpu", "self_train": self_train}
+    sheet = write_sheet(tmp_path / "sheet.tsv", tiny_season, sessions)
+    write_config(tmp_path, sheet, **{**AUTO, "segment": segment})
+    assert self_train_epochs(run_snakemake(tmp_path, "--dry-run", "--printshellcmds").stdout) == {epochs}
 
 
 def planned_settings(dry_run: str, step: str) -> dict:
@@ -181,8 +204,9 @@ def test_the_real_unlabelled_tomato_season_in_millimetres_goes_through(tmp_path)
 
 def test_segment_shape_rules_reach_inference_and_a_change_reruns_only_it(tiny_season, tmp_path):
     """config segment.min_thickness (leaf blades out), segment.max_piece_residual (pieces of one
-    fruit joined), segment.min_confidence (unsure segments out) and segment.self_train_epochs /
-    self_train_lr (the scan's self-training) are segment_infer's (docs/segmentation.md)."""
+    fruit joined), segment.min_confidence (unsure segments out) and segment.self_train /
+    self_train_epochs / self_train_lr (the scan's self-training; auto: on for this unlabelled
+    sheet) are segment_infer's (docs/segmentation.md)."""
     sheet = write_sheet(tmp_path / "sheet.tsv", tiny_season)
     session = read_sheet(sheet).session.iloc[0]
     target = f"results/instances/minkpanoptic/{session}.parquet"
@@ -199,6 +223,6 @@ def test_segment_shape_rules_reach_inference_and_a_change_reruns_only_it(tiny_se
     assert "segments of mean fruit probability under 0.6 left out" in log
     assert "self-training for 1 epochs on the scan's own segments done" in log
     changes = [{"min_thickness": 0.0}, {"max_piece_residual": 0.0}, {"min_confidence": 0.0}]
-    for change in changes + [{"self_train_epochs": 0}, {"self_train_lr": 0.002}]:
+    for change in changes + [{"self_train": False}, {"self_train_epochs": 2}, {"self_train_lr": 0.002}]:
         write_config(tmp_path, sheet, **{**AUTO, "segment": {**shape, **change}})
         assert planned_jobs(tmp_path, target) == {"segment_infer": 1}

@@ -500,17 +500,23 @@ properties:
         minimum: 0
         exclusiveMaximum: 1
         default: 0.8
+      self_train:
+        description: >-
+          Then the learned segmenter is fine-tuned on each scan, labelled by its own segments once
+          the rules above have run (fruit-or-not only, the offset loss off), and the scan is
+          segmented again (segment/selftrain.py). It learns the scan's leaves, light and scanner,
+          which no pretraining row showed it. Each scan on its own, so a new week changes no
+          other. `auto`: when the segmenter is the shipped one as it is (models.segmenter
+          resolved to pretrained: no label of the row taught it anything); true: always; false:
+          segment once.
+        oneOf: [{const: auto}, {type: boolean}]
+        default: auto
       self_train_epochs:
         description: >-
-          Then the learned segmenter is fine-tuned for this many epochs of the preset's length on
-          each scan, labelled by its own segments once the rules above have run (fruit-or-not
-          only, the offset loss off), and the scan is segmented again (segment/selftrain.py). It
-          learns the scan's leaves, light and scanner, which no pretraining row showed it. Each
-          scan on its own, so a new week changes no other. 0 (the default) segments once; 4 is a
-          fine-tuning's length.
+          Epochs of the self-training, each the preset's length; 4 is a fine-tuning's length.
         type: integer
-        minimum: 0
-        default: 0
+        minimum: 1
+        default: 4
       self_train_lr:
         description: >-
           lr0 of the self-training; the preset's train block gives its other knobs.

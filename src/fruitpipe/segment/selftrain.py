@@ -30,7 +30,7 @@ from fruitpipe.segment.model import PanopticNet
 from fruitpipe.segment.settings import SegmentConfig, SegmenterTraining
 from fruitpipe.segment.train import train_segmenter
 
-#: Off unless asked for (config ``segment.self_train_epochs``; 4 is a fine-tuning's length).
+#: Off unless asked for (the workflow asks by config ``segment.self_train``; 4 is a fine-tuning's length).
 DEFAULT_EPOCHS = 0
 #: A fine-tuning's lr0 (a tenth of the cpu preset's from-scratch one).
 DEFAULT_LR = 0.0005
