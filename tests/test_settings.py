@@ -173,7 +173,12 @@ def test_nested_config_overrides_take_the_types_the_schema_allows() -> None:
     config = {
         "seed": 1,
         "sessions": "row7/sessions.tsv",
-        "segment": {"self_train_epochs": "4", "self_train_lr": "1e-3", "presets": {"cpu": {}}},
+        "segment": {
+            "self_train": "false",
+            "self_train_epochs": "4",
+            "self_train_lr": "1e-3",
+            "presets": {"cpu": {}},
+        },
         "registration": {"voxel_size": "auto", "coarse_voxel_size": "0.02"},
         "report": {"section_start": "0.5"},  # number or null, null by default
         "synth": {"family_member": "300001"},  # a string is allowed: stays one
@@ -185,7 +190,12 @@ def test_nested_config_overrides_take_the_types_the_schema_allows() -> None:
     assert config == {
         "seed": 1,
         "sessions": "row7/sessions.tsv",
-        "segment": {"self_train_epochs": 4, "self_train_lr": 0.001, "presets": {"cpu": {}}},
+        "segment": {
+            "self_train": False,
+            "self_train_epochs": 4,
+            "self_train_lr": 0.001,
+            "presets": {"cpu": {}},
+        },
         "registration": {"voxel_size": "auto", "coarse_voxel_size": 0.02},
         "report": {"section_start": 0.5},
         "synth": {"family_member": "300001"},
@@ -194,12 +204,12 @@ def test_nested_config_overrides_take_the_types_the_schema_allows() -> None:
         "unknown": {"depth": "3"},
     }
     wrong = {
-        "segment": {"self_train_epochs": "four", "self_train_lr": "fast"},
+        "segment": {"self_train": "auto", "self_train_epochs": "four", "self_train_lr": "fast"},
         "pretrain": {"tied_pairs": "maybe"},
     }
     typed_overrides(wrong)
-    assert wrong == {
-        "segment": {"self_train_epochs": "four", "self_train_lr": "fast"},
+    assert wrong == {  # auto is one of self_train's values, the rest the schema refuses
+        "segment": {"self_train": "auto", "self_train_epochs": "four", "self_train_lr": "fast"},
         "pretrain": {"tied_pairs": "maybe"},
     }
     preset = {"segment": {"presets": {"fast": {"train": {"epochs": "2"}}}}}  # through $ref
