@@ -197,9 +197,17 @@ def report(parts: dict[str, list[pd.DataFrame]], workdir: Path) -> None:
     print_table("HOTA / IDF1 (%) of each matcher's tracks", table[["mode", "season", *columns]])
 
 
+def self_train_epochs(text: str) -> int:
+    """``--self-train-epochs``' value: refused here, not by the first workflow run, when negative."""
+    epochs = int(text)
+    if epochs < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 (off) or more, got {epochs}")
+    return epochs
+
+
 def add_self_training(parser: argparse.ArgumentParser) -> None:
     """``--self-train-epochs``: each scan self-trained in the workflow (docs/segmentation.md)."""
-    parser.add_argument("--self-train-epochs", type=int, default=0,
+    parser.add_argument("--self-train-epochs", type=self_train_epochs, default=0,
                         help="each scan self-trained for N epochs in every run (default 0: off;"
                              " config segment.self_train)")  # fmt: skip
 
