@@ -3,13 +3,15 @@
     python benchmarks/reid_family.py [--seasons 6] [--sessions 5] [--modes pretrained finetune train]
                                      [--preset demo] [--row-length M] [--workdir results/reid_family]
                                      [--cores 2] [--role test|tune] [--self-train-epochs N]
+                                     [--first-season N]
     python benchmarks/reid_family.py --preset tiny --seasons 2 --modes train   # a quick run
 
 Each of the first K ``test`` members of the family of seasons (seeds that pre-training and
 tuning never saw; docs/synth.md) is generated at the pretraining's size (config ``pretrain``:
 its preset, here with ``--sessions`` weeks; ``--preset tiny``: a 0.4 m row; ``--row-length``: a
 longer row, so that more new fruit decide each season's F1n; ``--role tune``: the first K
-``tune`` members instead, to look into a change without the held-out seasons;
+``tune`` members instead, to look into a change without the held-out seasons; ``--first-season
+N``: members N to N + K − 1 of the role instead of the first K;
 ``--self-train-epochs``: every scan self-trained, config ``segment.self_train``; off by default in
 every mode) and the workflow runs on it once per mode of config ``models`` (every stage alike):
 
@@ -215,6 +217,8 @@ def add_self_training(parser: argparse.ArgumentParser) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seasons", type=int, default=6, help="held-out test members (default 6)")
+    parser.add_argument("--first-season", type=int, default=0,
+                        help="skip the first N members of the role (default 0)")  # fmt: skip
     parser.add_argument("--sessions", type=int, default=5, help="weeks per season (at least 3)")
     parser.add_argument("--modes", nargs="+", choices=("pretrained", "finetune", "train"),
                         default=["pretrained", "finetune", "train"])  # fmt: skip
@@ -229,9 +233,11 @@ def main() -> None:
     args = parser.parse_args()
     if args.sessions < 3:
         parser.error("--sessions: at least 3 (a labelled pair and one scored pair)")
+    if args.first_season < 0 or args.seasons < 1:
+        parser.error("--first-season must be 0 or more and --seasons at least 1")
 
     def seasons() -> Iterator[tuple[str, Path, pd.DataFrame]]:
-        for seed in role_seeds(args.role, args.seasons):
+        for seed in role_seeds(args.role, args.first_season + args.seasons)[args.first_season :]:
             folder = args.workdir / f"{args.preset}-{seed}"
             season = folder / "season"
             yield (
