@@ -235,8 +235,11 @@ def main() -> None:
     parser.add_argument("--cores", type=int, default=2)
     add_self_training(parser)
     args = parser.parse_args()
-    if args.seasons < 1 or args.weeks < 3 or args.row_length <= 0:
-        parser.error("--seasons must be at least 1, --weeks at least 3 and --row-length positive")
+    if args.seasons < 1 or args.first_season < 0 or args.weeks < 3 or args.row_length <= 0:
+        parser.error(
+            "--seasons must be at least 1, --first-season 0 or more, --weeks at least 3 and"
+            " --row-length positive"
+        )
 
     def seasons() -> Iterator[tuple[str, Path, pd.DataFrame]]:
         for season in range(args.first_season, args.first_season + args.seasons):
