@@ -1,5 +1,6 @@
 """Self-training on a scan's own segments: its settings, that it learns the labels it is given
-and leaves the network it started from alone, and when it runs at all."""
+and leaves the network it started from alone, when it runs at all, and that the second pass is
+the two networks' mean."""
 
 import numpy as np
 import pytest
@@ -9,8 +10,27 @@ from test_segment_model import TINY, toy_row
 from fruitpipe.segment import selftrain
 from fruitpipe.segment.infer import RowPrediction, predict_tiles, row_tiles
 from fruitpipe.segment.model import PanopticNet
-from fruitpipe.segment.selftrain import SelfTraining, segment_self_trained, self_train_config, self_trained
+from fruitpipe.segment.selftrain import (
+    Averaged,
+    SelfTraining,
+    segment_self_trained,
+    self_train_config,
+    self_trained,
+)
 from fruitpipe.segment.settings import segment_config
+
+
+class Fixed(torch.nn.Module):
+    """A stand-in network: the same fruit probability and centre offset at every point."""
+
+    def __init__(self, probability: float, offset: float) -> None:
+        super().__init__()
+        self.cfg = segment_config(TINY).model
+        self.probability, self.offset = probability, offset
+
+    def forward(self, xyz, rgb, batch=None):
+        logits = torch.log(torch.tensor([1 - self.probability, self.probability])).expand(len(xyz), 2)
+        return logits, torch.full((len(xyz), 3), self.offset)
 
 
 def test_the_length_rate_and_seed_are_the_plans_the_offset_loss_is_off_and_the_rest_the_presets():
@@ -65,18 +85,30 @@ def test_the_scan_is_segmented_again_only_when_there_is_something_to_learn(monke
         seen.append(network)
         return RowPrediction(np.array(found, np.uint32), np.zeros(len(found), np.float32), 0.01)
 
+    start, copy = Fixed(0.5, 0.0), Fixed(0.9, 0.0)
+
     def stand_in(net, cfg, xyz, rgb, instance, bandwidth):
         trained.append(instance.tolist())
-        return "adapted"
+        return copy
 
     monkeypatch.setattr(selftrain, "self_trained", stand_in)
     cfg = segment_config(TINY)
     off = self_train_config(cfg, cfg.train, SelfTraining(0))
     on = self_train_config(cfg, cfg.train, SelfTraining(2))
     xyz, rgb = np.zeros((3, 3)), np.zeros((3, 3), np.uint8)
-    first, adapted = segment_self_trained(lambda n: segment(n, [0, 1, 1]), "start", off, xyz, rgb, 0.01)
-    assert adapted is None and first.instance.tolist() == [0, 1, 1] and seen == ["start"]
-    first, adapted = segment_self_trained(lambda n: segment(n, [0, 0, 0]), "start", on, xyz, rgb, 0.01)
+    first, adapted = segment_self_trained(lambda n: segment(n, [0, 1, 1]), start, off, xyz, rgb, 0.01)
+    assert adapted is None and first.instance.tolist() == [0, 1, 1] and seen == [start]
+    first, adapted = segment_self_trained(lambda n: segment(n, [0, 0, 0]), start, on, xyz, rgb, 0.01)
     assert adapted is None and trained == []  # no fruit found: nothing to learn from
-    first, adapted = segment_self_trained(lambda n: segment(n, [0, 2, 2]), "start", on, xyz, rgb, 0.01)
-    assert adapted is not None and seen[-2:] == ["start", "adapted"] and trained == [[0, 2, 2]]
+    first, adapted = segment_self_trained(lambda n: segment(n, [0, 2, 2]), start, on, xyz, rgb, 0.01)
+    assert adapted is not None and seen[-2] is start and trained == [[0, 2, 2]]
+    assert isinstance(seen[-1], Averaged) and list(seen[-1].members) == [start, copy]
+
+
+def test_the_second_pass_is_the_mean_of_the_two_networks_probabilities_and_offsets():
+    table = toy_row()
+    _, tiles = row_tiles(table.xyz, segment_config(TINY).infer)
+    both = Averaged([Fixed(0.5, 0.0), Fixed(0.9, 0.02)])
+    for out in predict_tiles(both, table.xyz, table.rgb, tiles, turns=1, shifts=2):
+        np.testing.assert_allclose(out.fruit_prob, 0.7, atol=1e-6)  # (0.5 + 0.9) / 2
+        np.testing.assert_allclose(out.centre - out.xyz, 0.01, atol=1e-6)  # (0 + 0.02) / 2

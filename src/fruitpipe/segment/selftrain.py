@@ -12,7 +12,10 @@ offsets to point at a merge's middle would make it for good.
 Each scan is adapted on its own, so a new week changes no other week's segments. The network
 starts from the model given, and the kept weights are the preset's moving average of the steps'
 (``train.ema_decay``), which stays near the start. The scan is then segmented again at the
-model's bandwidth, with the same rules.
+model's bandwidth, with the same rules, by the adapted copy and the model given together
+(:class:`Averaged`): the copy has also learnt the first pass's misses as background, and on rows
+like the pretraining ones, where there is little else to learn, alone it loses fruit the model
+given finds; voting together they keep what the copy learnt off the family and lose less on it.
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+import torch
+from torch import nn
 
 from fruitpipe.io.points import PointTable
 from fruitpipe.log import log, timed
@@ -51,6 +56,25 @@ class SelfTraining:
             raise ValueError(f"self-training lr must be positive, got {self.lr:g}")
 
 
+class Averaged(nn.Module):
+    """Networks that answer together: per point the mean of their fruit probabilities and of
+    their centre offsets. It answers as one network does, ``(logits, offsets)``, the logits being
+    the log of the mean probabilities, so tiled inference reads it unchanged."""
+
+    def __init__(self, networks: list[PanopticNet]) -> None:
+        super().__init__()
+        self.members = nn.ModuleList(networks)
+        self.cfg = networks[0].cfg
+
+    def forward(
+        self, xyz: torch.Tensor, rgb: torch.Tensor, batch: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        answers = [net(xyz, rgb, batch) for net in self.members]
+        probability = torch.stack([torch.softmax(logits, dim=1) for logits, _ in answers]).mean(dim=0)
+        offsets = torch.stack([moves for _, moves in answers]).mean(dim=0)
+        return torch.log(probability.clamp_min(1e-12)), offsets
+
+
 def self_train_config(cfg: SegmentConfig, train: SegmenterTraining, plan: SelfTraining) -> SegmentConfig:
     """``cfg`` (the model's) with the preset's ``train`` block at ``plan``'s length, lr and seed,
     and the offset loss off."""
@@ -78,17 +102,17 @@ def self_trained(
 
 
 def segment_self_trained(
-    segment: Callable[[PanopticNet], RowPrediction],
+    segment: Callable[[nn.Module], RowPrediction],
     net: PanopticNet,
     cfg: SegmentConfig,
     xyz: np.ndarray,
     rgb: np.ndarray,
     bandwidth: float,
 ) -> tuple[RowPrediction, RowPrediction | None]:
-    """``(first, adapted)``: ``segment(net)``, and ``segment`` of the network self-trained on
-    those segments (None when ``cfg.train.epochs`` is 0 or the first pass found no fruit to learn
-    from). ``segment`` maps a network to the scan's prediction: ``segment_row`` with the scan,
-    the bandwidth and the rules bound."""
+    """``(first, adapted)``: ``segment(net)``, and ``segment`` of ``net`` and its copy
+    self-trained on those segments, averaged (None when ``cfg.train.epochs`` is 0 or the first
+    pass found no fruit to learn from). ``segment`` maps a network to the scan's prediction:
+    ``segment_row`` with the scan, the bandwidth and the rules bound."""
     first = segment(net)
     if cfg.train.epochs == 0:
         return first, None
@@ -104,4 +128,4 @@ def segment_self_trained(
     )
     with timed(f"self-training for {cfg.train.epochs} epochs on the scan's own segments"):
         adapted = self_trained(net, cfg, xyz, rgb, first.instance, bandwidth)
-    return first, segment(adapted)
+    return first, segment(Averaged([net, adapted]))
