@@ -504,9 +504,10 @@ properties:
         description: >-
           Then the learned segmenter is fine-tuned on each scan, labelled by its own segments once
           the rules above have run (fruit-or-not only, the offset loss off), and the scan is
-          segmented again (segment/selftrain.py). It learns the scan's leaves, light and scanner,
-          which no pretraining row showed it. Each scan on its own, so a new week changes no
-          other. `auto`: when the segmenter is the shipped one as it is (models.segmenter
+          segmented again by the adapted copy and the segmenter together, their fruit
+          probabilities and offsets averaged (segment/selftrain.py). It learns the scan's
+          leaves, light and scanner, which no pretraining row showed it. Each scan on its own,
+          so a new week changes no other. `auto`: when the segmenter is the shipped one as it is (models.segmenter
           resolved to pretrained: no label of the row taught it anything); true: always; false:
           segment once.
         oneOf: [{const: auto}, {type: boolean}]

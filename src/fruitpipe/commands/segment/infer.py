@@ -9,8 +9,9 @@ background: they are leaf blades (config ``segment.min_thickness``, :mod:`fruitp
 last makes segments whose mean fruit probability is under it background: the network is unsure
 of them (config ``segment.min_confidence``, :mod:`fruitpipe.segment.unsure`). With
 ``--self-train-epochs`` above 0 the network is then fine-tuned on this scan, labelled by those
-segments, and the scan segmented again (config ``segment.self_train``,
-:mod:`fruitpipe.segment.selftrain`); the preset's ``train`` block gives the other knobs.
+segments, and the scan segmented again by the fine-tuned copy and the network together (config
+``segment.self_train``, :mod:`fruitpipe.segment.selftrain`); the preset's ``train`` block gives
+the other knobs.
 """
 
 from __future__ import annotations
