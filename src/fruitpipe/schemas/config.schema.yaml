@@ -507,9 +507,9 @@ properties:
           segmented again by the adapted copy and the segmenter together, their fruit
           probabilities and offsets averaged (segment/selftrain.py). It learns the scan's
           leaves, light and scanner, which no pretraining row showed it. Each scan on its own,
-          so a new week changes no other. `auto`: when the segmenter is the shipped one as it is (models.segmenter
-          resolved to pretrained: no label of the row taught it anything); true: always; false:
-          segment once.
+          so a new week changes no other. `auto`: when the segmenter is the shipped one as it is
+          (models.segmenter resolved to pretrained: no label of the row taught it anything);
+          true: always; false: segment once.
         oneOf: [{const: auto}, {type: boolean}]
         default: auto
       self_train_epochs:

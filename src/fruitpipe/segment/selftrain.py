@@ -15,7 +15,7 @@ starts from the model given, and the kept weights are the preset's moving averag
 model's bandwidth, with the same rules, by the adapted copy and the model given together
 (:class:`Averaged`): the copy has also learnt the first pass's misses as background, and on rows
 like the pretraining ones, where there is little else to learn, alone it loses fruit the model
-given finds; voting together they keep what the copy learnt off the family and lose less on it.
+given finds; averaged, they keep what the copy learnt off the family and lose less on it.
 """
 
 from __future__ import annotations
